@@ -16,12 +16,13 @@ slsqp_iteration_s is the mean wall time per SLSQP iteration of a short optimisat
 Stratford parameters (the steady state); slsqp_free_phase_iteration_s the same for the first
 iterations, where SLSQP restarts every iteration with recomputed parameters.
 
-    python benchmarks/bench_gradient.py [--repeat 3]
+    python benchmarks/bench_gradient.py [--repeat 3] [--gradient cubic|quadratic|linear]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -91,8 +92,11 @@ def best_of(fn, repeat):
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--gradient", default=None, help="surface-gradient fit (default: the problem's)")
     args = parser.parse_args(argv)
     problem = spheroid_problem()
+    if args.gradient is not None:
+        problem = dataclasses.replace(problem, gradient=args.gradient)
     evaluator = Evaluator(problem)
     rng = np.random.default_rng(0)
     k0 = 0.01 * rng.standard_normal(evaluator.n_design)
@@ -138,6 +142,7 @@ def main(argv=None) -> int:
     slsqp_free_iteration_s = (time.perf_counter() - t0) / max(free.n_iter, 1)
 
     out = {
+        "gradient": problem.gradient,
         "n_panels": problem.mesh.n_panels,
         "n_design": evaluator.n_design,
         "n_moving_panels": int(len(problem.deformation.moving_panel_idx)),

@@ -2,6 +2,11 @@
 
     python benchmarks/bench_slider_latency.py [--case bulb_keel] [--params JSON] [--n 30]
                                               [--no-laminar-cache] [--compare-fresh]
+                                              [--gradient cubic] [--compare-gradient linear --rounds 2]
+
+``--compare-gradient G`` times the case with ``--gradient`` and with G alternately in one process
+(``--rounds`` times each) and adds the ratio of their medians (the surface fit's share of the
+slider path; the machine is shared, so only ratios from one run are compared).
 
 (``--params '{"n_span": 14, "hull_n_columns": 30}'`` gives the keel 1768 panels.)
 
@@ -48,6 +53,25 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_solver import time_lu  # noqa: E402  (the same dense-LU reference as the solver benchmark)
 
 
+def _with_gradient(gradient: str | None) -> None:
+    """Make the session build its cases with the surface-gradient fit ``gradient`` (None: the
+    case's own)."""
+    import dataclasses
+
+    import workbench.session as session_module
+    from workbench.design import build_design_case
+
+    if gradient is None:
+        session_module.build_design_case = build_design_case
+        return
+
+    def build(settings):
+        case = build_design_case(settings)
+        return dataclasses.replace(case, problem=dataclasses.replace(case.problem, gradient=gradient))
+
+    session_module.build_design_case = build  # type: ignore[assignment]
+
+
 def run(
     case: str,
     n: int,
@@ -55,12 +79,14 @@ def run(
     params: dict | None = None,
     warmup: int = 3,
     incremental: bool = True,
+    gradient: str | None = None,
 ) -> dict:
     from solver.analysis import Evaluator
 
     if not incremental:  # the fresh assembly and LU of every shape, for comparison
         Evaluator.use_incremental_solves = lambda self: None  # type: ignore[method-assign]
 
+    _with_gradient(gradient)
     rows = []
     with viewer_stack(case, params, cache_laminar_length=cache_laminar_length) as stack:
         probed, session, viewer = stack.probed, stack.session, stack.viewer
@@ -111,6 +137,7 @@ def run(
         "case": case,
         "case_params": params or {},
         "n_panels": int(session.case.problem.mesh.n_panels),
+        "gradient": session.case.problem.gradient,
         "laminar_cache": cache_laminar_length,
         "n": len(rows),
         "incremental_solves": incremental,
@@ -144,18 +171,49 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--compare-fresh", action="store_true", help="also time a fresh assembly and LU per shape"
     )
+    parser.add_argument("--gradient", default=None, help="surface-gradient fit (default: the case's)")
+    parser.add_argument("--compare-gradient", default=None, help="also time this fit, alternately")
+    parser.add_argument("--rounds", type=int, default=2, help="alternations with --compare-gradient")
     args = parser.parse_args(argv)
-    if args.n < 1:
-        print("error: --n must be at least 1", file=sys.stderr)
+    if args.n < 1 or args.rounds < 1:
+        print("error: --n and --rounds must be at least 1", file=sys.stderr)
         return 2
     import logging
 
     logging.basicConfig(level=logging.ERROR)
-    results = [run(args.case, args.n, not args.no_laminar_cache, args.params)]
+    cache = not args.no_laminar_cache
+    if args.compare_gradient is not None:
+        print(json.dumps(compare_gradients(args, cache), indent=2))
+        return 0
+    results = [run(args.case, args.n, cache, args.params, gradient=args.gradient)]
     if args.compare_fresh:
-        results.append(run(args.case, args.n, not args.no_laminar_cache, args.params, incremental=False))
+        results.append(run(args.case, args.n, cache, args.params, incremental=False, gradient=args.gradient))
     print(json.dumps(results if args.compare_fresh else results[0], indent=2))
     return 0
+
+
+def compare_gradients(args, cache: bool) -> dict:
+    """``--gradient`` and ``--compare-gradient`` timed alternately, ``--rounds`` times each."""
+    results: dict[str, list[dict]] = {"fit": [], "compare": []}
+    for _ in range(args.rounds):
+        results["fit"].append(run(args.case, args.n, cache, args.params, gradient=args.gradient))
+        results["compare"].append(run(args.case, args.n, cache, args.params, gradient=args.compare_gradient))
+    med = {key: float(np.median([r["median_s"] for r in rows])) for key, rows in results.items()}
+    post = {
+        key: float(np.median([r["stages_median_s"]["post_s"] for r in rows])) for key, rows in results.items()
+    }
+    return {
+        "benchmark": "slider_latency_fit_ratio",
+        "case": args.case,
+        "gradient": results["fit"][0]["gradient"],
+        "compare_gradient": results["compare"][0]["gradient"],
+        "median_s": med["fit"],
+        "compare_median_s": med["compare"],
+        "ratio_median": med["fit"] / med["compare"],
+        "post_s": post["fit"],
+        "compare_post_s": post["compare"],
+        "runs": results,
+    }
 
 
 if __name__ == "__main__":

@@ -79,6 +79,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .surface import DEFAULT_GRADIENT, GRADIENT_FITS
+
     parser = _Parser(prog="python -m solver", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", parser_class=_Parser)
     a = sub.add_parser(
@@ -121,6 +123,19 @@ def build_parser() -> argparse.ArgumentParser:
         default=(0.0, 0.0, 0.0),
         metavar="X,Y,Z",
         help="moment reference point [m]",
+    )
+    a.add_argument(
+        "--gradient",
+        choices=list(GRADIENT_FITS),
+        default=DEFAULT_GRADIENT,
+        help="surface-gradient fit of V, Cp, ∇Cp: second-order cubic (default) or quadratic "
+        "polynomial in each panel's tangent frame, or the first-order linear fit",
+    )
+    a.add_argument(
+        "--force-surface",
+        choices=["flat", "curved"],
+        default="flat",
+        help="integrate Cp over the flat panels (default) or over curved patches through the nodes",
     )
     a.add_argument(
         "--repair",
@@ -225,13 +240,21 @@ def analyse_file(args) -> dict:
     )
     timings.update(sol.timings_s)
     t1 = time.perf_counter()
-    fields = surface_fields(sol, build_stencil(mesh, symmetry))
+    fields = surface_fields(sol, build_stencil(mesh, symmetry, wake=wake, gradient=args.gradient))
     timings["post_s"] = time.perf_counter() - t1
 
     rows = []
     for f in range(sol.n_freestreams):
         forces = force_coefficients(
-            mesh, fields.cp[f], symmetry, sol.v_inf[f], s_ref, c_ref, b_ref, args.moment_ref
+            mesh,
+            fields.cp[f],
+            symmetry,
+            sol.v_inf[f],
+            s_ref,
+            c_ref,
+            b_ref,
+            args.moment_ref,
+            surface=args.force_surface,
         )
         rows.append(
             {
@@ -254,6 +277,8 @@ def analyse_file(args) -> dict:
         "n_panels": mesh.n_panels,
         "n_wake_panels": 0 if wake is None else wake.n_panels,
         "symmetry": "".join(symmetry),
+        "gradient": args.gradient,
+        "force_surface": args.force_surface,
         "reference": {"s_ref": s_ref, "c_ref": c_ref, "b_ref": b_ref, "moment_ref": list(args.moment_ref)},
         "freestreams": rows,
         "timings_s": {k: round(v, 6) if k.endswith("_s") else v for k, v in timings.items()},

@@ -44,10 +44,10 @@ from .influence import image_signs
 from .influence_derivatives import contract_influence_gradient
 from .postprocess_derivatives import (
     cost_geometry_partials,
+    fit_weights_vjp,
     panel_geometry_vjp,
     stratford_geometry_partials,
     surface_gradient_vjp,
-    weights_vjp,
 )
 from .surface import Stencil
 
@@ -68,13 +68,21 @@ class Gradients:
     timings_s: dict = field(default_factory=dict)
 
 
-def _affected_rows(stencil: Stencil, moving: np.ndarray, n_panels: int) -> np.ndarray:
-    """Panels whose least-squares weights change when the ``moving`` panels move: the moving
-    panels and those with a moving panel in their stencil (centroids and normals enter W)."""
+def _affected_rows(
+    stencil: Stencil, moving: np.ndarray, moving_nodes: np.ndarray, n_panels: int, n_nodes: int
+):
+    """Panels whose least-squares weights change when the ``moving`` panels (and nodes) move,
+    and the panels whose value positions change (their own geometry or, for the quadratic and cubic fits,
+    a node of their surface reconstruction moves): (rows, positioned)."""
     is_moving = np.zeros(n_panels, dtype=bool)
     is_moving[moving] = True
+    if stencil.polynomial is not None:
+        rings = stencil.polynomial.surface
+        node_moves = np.zeros(n_nodes, dtype=bool)
+        node_moves[moving_nodes] = True
+        is_moving |= np.any((rings.node_idx >= 0) & node_moves[np.maximum(rings.node_idx, 0)], axis=1)
     idx = np.where(stencil.is_neighbour, stencil.neighbour_idx, np.arange(n_panels)[:, None])
-    return np.nonzero(is_moving | is_moving[idx].any(axis=1))[0]
+    return np.nonzero(is_moving | is_moving[idx].any(axis=1))[0], np.nonzero(is_moving)[0]
 
 
 def _output_partials(ev: Evaluation, n_out: int, n: int):
@@ -173,8 +181,11 @@ def compute_gradients(evaluator: Evaluator, ev: Evaluation) -> Gradients:
     t2 = time.perf_counter()
 
     # --- ∂o/∂X at fixed μ: reverse mode through the post-processing ----------------------
-    corner_bar += _post_processing_corner_bars(evaluator, ev, lam.shape[0], g_bar, v_bar)
+    post_corner_bar, post_node_bar = _post_processing_bars(evaluator, ev, lam.shape[0], g_bar, v_bar)
+    corner_bar += post_corner_bar
     node_grad = np.zeros((mesh.n_nodes, 3 * n_out))
+    if post_node_bar is not None:  # the polynomial fit's surface reconstruction sees the nodes
+        node_grad += np.moveaxis(post_node_bar, 0, 1).reshape(mesh.n_nodes, 3 * n_out)
     np.add.at(
         node_grad,
         mesh.corner_idx[moving_panels].reshape(-1),
@@ -203,10 +214,11 @@ def compute_gradients(evaluator: Evaluator, ev: Evaluation) -> Gradients:
     )
 
 
-def _post_processing_corner_bars(
+def _post_processing_bars(
     evaluator: Evaluator, ev: Evaluation, n_out: int, g_bar: np.ndarray, v_bar: np.ndarray
-) -> np.ndarray:
-    """(n_out, n_moving, 4, 3): ∂o/∂(corners of the moving panels) with μ held fixed.
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """∂o/∂(corners of the moving panels) (n_out, n_moving, 4, 3) with μ held fixed, and the
+    part that reaches the nodes directly (n_out, n_nodes, 3; None for the linear fit).
 
     W̄ = Σ_f (V̄_f ⊗ ΔΦ_f + ḡ_f ⊗ ΔCp_f) on the fits that the moving panels enter, reverse
     through the weights, plus the explicit partials of F_w and G_M with respect to the
@@ -216,7 +228,7 @@ def _post_processing_corner_bars(
     stencil = evaluator.stencil
     n = mesh.n_panels
     moving = evaluator.deformation.moving_panel_idx
-    rows = _affected_rows(stencil, moving, n)
+    rows, positioned = _affected_rows(stencil, moving, evaluator.deformation.moving_node_idx, n, mesh.n_nodes)
     idx = stencil.neighbour_idx[rows]
     safe = np.where(idx >= 0, idx, rows[:, None])
     phi, cp = sol.potential, fields.cp
@@ -226,7 +238,9 @@ def _post_processing_corner_bars(
     for f in range(sol.n_freestreams):
         w_bar += v_bar[:, f, rows, None, :] * d_phi[f, None, :, :, None]
         w_bar += g_bar[:, f, rows, None, :] * d_cp[f, None, :, :, None]
-    c_bar, n_bar = weights_vjp(mesh.centroids, mesh.normals, stencil, rows, w_bar)
+    c_bar, n_bar, node_bar = fit_weights_vjp(
+        mesh.nodes, mesh.centroids, mesh.normals, stencil, rows, w_bar, height_panels=positioned
+    )
     # only the moving panels' own geometry changes: the explicit partials are needed there
     c_bar, n_bar = c_bar[:, moving], n_bar[:, moving]
     s_bar = np.zeros((n_out, len(moving)))
@@ -250,4 +264,5 @@ def _post_processing_corner_bars(
             c_bar[1 + f] += cb
             n_bar[1 + f] += nb
             s_bar[1 + f] += sb
-    return panel_geometry_vjp(mesh.corners[moving], mesh.is_triangle[moving], c_bar, n_bar, s_bar)
+    corner_bar = panel_geometry_vjp(mesh.corners[moving], mesh.is_triangle[moving], c_bar, n_bar, s_bar)
+    return corner_bar, node_bar

@@ -119,6 +119,11 @@ class Evaluator:
         if stencil is not None:
             if stencil.n_panels != problem.mesh.n_panels or stencil.symmetry != problem.symmetry:
                 raise ValueError("the shared stencil was built on another mesh or other planes.")
+            if stencil.fit != problem.gradient:
+                raise ValueError(
+                    f"the shared stencil is for the {stencil.fit} fit but the problem uses the "
+                    f"{problem.gradient} one: build it with gradient={problem.gradient!r}."
+                )
             self.__dict__["stencil"] = stencil  # fills the cached property below
         self.dense_updater: DenseUpdater | None = None
         #: the flow solver path ("auto", "dense" or "fmm"; see solver.flow.solve_flow)
@@ -137,7 +142,7 @@ class Evaluator:
         """Least-squares neighbours from the original mesh (topology only; fixed in k)."""
         p = self.problem
         # wake lines are barriers: across a wake-B attachment line Φ jumps by μ_wake
-        return build_stencil(p.mesh, p.symmetry, wake=p.wake_for(p.mesh.nodes))
+        return build_stencil(p.mesh, p.symmetry, wake=p.wake_for(p.mesh.nodes), gradient=p.gradient)
 
     @cached_property
     def constraint_rows(self) -> tuple[np.ndarray, np.ndarray]:

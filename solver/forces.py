@@ -7,6 +7,17 @@ where s runs over the identity and the reflections of the symmetry planes: an im
 mirrored centroid s∘r and the mirrored normal s∘n (docs/theory.md section 3) and the same Cp. With n
 pointing into the fluid, −Cp n S is the force the fluid exerts on the panel, per dynamic pressure q.
 
+``surface="curved"`` integrates the same panel Cp over the curved patches through the nodes
+instead (:mod:`solver.curved_panels`: Gauss points r_q and area vectors n_q dA_q on each patch),
+
+    F/q = Σ_images Σ_i Σ_q −Cp_i (s∘n_q dA_q),   M/q likewise with the arms s∘r_q − r_ref.
+
+The flat sum is the default (it integrates over the body the panel method solved for). On the
+6:1 spheroid at α = 10° (40 × 24 lat-long, cubic fit) the exact Cp integrated the flat way
+misses Munk's moment by −0.53 %, the curved way by −0.01 %; with the panel method's own Cp the
+totals are +0.37 % (flat) and +0.49 % (curved), +0.03 % and −0.0003 % on the 80 × 48 mesh
+(docs/mesh_convergence.md): the flat sum's geometric error partly cancels the Cp error.
+
 Wind axes for V∞ = U (cos α cos β, sin β, sin α cos β) (docs/theory.md section 1):
 
     drag  D = V∞/|V∞|
@@ -137,6 +148,29 @@ def integrate_pressure(cp, centroids, normals, areas, symmetry=(), moment_ref=(0
     return force, moment
 
 
+def integrate_pressure_curved(cp, curved, symmetry=(), moment_ref=(0.0, 0.0, 0.0)):
+    """F/q (3,) [m²] and M/q (3,) [m³] of a panel Cp over the curved patches ``curved``
+    (:class:`solver.curved_panels.CurvedPanels` of the same mesh), images included."""
+    cp = np.asarray(cp, dtype=float)
+    if cp.shape != curved.points.shape[:1]:
+        raise ValueError(
+            f"cp must hold one value per panel ({curved.points.shape[0]}); got shape {cp.shape}."
+        )
+    r = curved.points.reshape(-1, 3)
+    f = (-np.repeat(cp, curved.points.shape[1]))[:, None] * curved.area_vectors.reshape(-1, 3)
+    r_ref = np.asarray(moment_ref, dtype=float)
+    force, moment = np.zeros(3), np.zeros(3)
+    for sign in image_signs(normalise_symmetry(symmetry)):
+        fs = sign * f
+        force = force + np.sum(fs, axis=0)
+        moment = moment + np.sum(np.cross(sign * r - r_ref, fs), axis=0)
+    return force, moment
+
+
+#: how :func:`force_coefficients` integrates: over the flat panels or the curved patches
+FORCE_SURFACES = ("flat", "curved")
+
+
 def _positive(name: str, value) -> float:
     v = float(value)
     if not np.isfinite(v) or v <= 0:
@@ -153,6 +187,7 @@ def force_coefficients(
     c_ref: float,
     b_ref: float,
     moment_ref=(0.0, 0.0, 0.0),
+    surface: str = "flat",
 ) -> Forces:
     """Force and moment coefficients of one freestream's Cp on ``mesh`` (docs/theory.md section 5).
 
@@ -168,11 +203,15 @@ def force_coefficients(
         That freestream, ``sol.v_inf[f]``; must lie in the symmetry planes.
     s_ref : float [m²], c_ref : float [m] (pitch), b_ref : float [m] (roll and yaw)
     moment_ref : (3,) float [m]
+    surface : "flat" (Σ −Cp n S over the panels) or "curved" (over the patches through the
+        nodes; module docstring)
 
     Returns
     -------
     Forces
     """
+    if surface not in FORCE_SURFACES:
+        raise ValueError(f"surface must be one of {', '.join(FORCE_SURFACES)}; got {surface!r}.")
     check_panel_mesh(mesh)
     planes = normalise_symmetry(symmetry)
     cp = np.asarray(cp, dtype=float)
@@ -193,7 +232,12 @@ def force_coefficients(
     v = np.asarray(v_inf, dtype=float)
     check_freestream_in_planes(v, planes, float(np.sqrt(v @ v)))
 
-    force, moment = integrate_pressure(cp, mesh.centroids, mesh.normals, mesh.areas, planes, r_ref)
+    if surface == "curved":
+        from .curved_panels import curved_panels
+
+        force, moment = integrate_pressure_curved(cp, curved_panels(mesh, planes), planes, r_ref)
+    else:
+        force, moment = integrate_pressure(cp, mesh.centroids, mesh.normals, mesh.areas, planes, r_ref)
     cf = force / s_ref
     cm = moment / (s_ref * np.array([b_ref, c_ref, b_ref]))
     return Forces(

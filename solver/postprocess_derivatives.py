@@ -16,6 +16,8 @@ complex-step evaluation of the whole post-processing per design variable:
   its values (the path μ → Φ, Cp → V, ∇Cp that the adjoint right-hand side needs);
 - :func:`weights_vjp`: W̄ → (c̄, n̄), the vector–Jacobian product of the weights (a serial
   numba loop over the fits: it scatters into the neighbours);
+  :func:`fit_weights_vjp` dispatches on the stencil's fit (the second-order fit's weights also
+  depend on the nodes of its surface reconstruction: :mod:`solver.polynomial_fit_derivatives`);
 - :func:`panel_geometry_vjp`: (c̄, n̄, S̄) → corner bars;
 - :func:`cost_geometry_partials` and :func:`stratford_geometry_partials`: the explicit partials
   of F (Eqs. 3.32/3.34) and G_M (Eqs. 3.35–3.40) with respect to c, n, S at fixed fields,
@@ -189,6 +191,26 @@ def _fit_scatter(i, nrm, nbr_idx, nbr_signs, d, dp, w, dn, z, mbar, c_bar, n_bar
     n_bar[bb, i, 2] += nb2
 
 
+def checked_vjp_arguments(stencil: Stencil, centroids, normals, rows, weights_bar):
+    """(c, n, rows, W̄) of a weights VJP as contiguous arrays, checked against the stencil."""
+    n = stencil.n_panels
+    c = np.ascontiguousarray(centroids, dtype=float)
+    nrm = np.ascontiguousarray(normals, dtype=float)
+    rows = np.ascontiguousarray(rows, dtype=np.int64)
+    wbar = np.ascontiguousarray(weights_bar, dtype=float)
+    if c.shape != (n, 3) or nrm.shape != (n, 3):
+        raise ValueError(f"centroids and normals must be ({n}, 3) for this stencil.")
+    if rows.ndim != 1 or (rows.size and (rows.min() < 0 or rows.max() >= n)):
+        raise ValueError(f"rows must be a 1-D array of panel indices 0..{n - 1}.")
+    if len(np.unique(rows)) != len(rows):
+        raise ValueError("rows lists a panel twice; pass each fit once.")
+    if wbar.ndim != 4 or wbar.shape[1:] != (len(rows), stencil.max_neighbours, 3):
+        raise ValueError(
+            f"weights_bar must be (B, {len(rows)}, {stencil.max_neighbours}, 3); got {wbar.shape}."
+        )
+    return c, nrm, rows, wbar
+
+
 def weights_vjp(
     centroids: np.ndarray,
     normals: np.ndarray,
@@ -221,20 +243,7 @@ def weights_vjp(
     if not isinstance(stencil, Stencil):
         raise ValueError(f"stencil must be a Stencil; got {type(stencil).__name__}.")
     n = stencil.n_panels
-    c = np.ascontiguousarray(centroids, dtype=float)
-    nrm = np.ascontiguousarray(normals, dtype=float)
-    rows = np.ascontiguousarray(rows, dtype=np.int64)
-    wbar = np.ascontiguousarray(weights_bar, dtype=float)
-    if c.shape != (n, 3) or nrm.shape != (n, 3):
-        raise ValueError(f"centroids and normals must be ({n}, 3) for this stencil.")
-    if rows.ndim != 1 or (rows.size and (rows.min() < 0 or rows.max() >= n)):
-        raise ValueError(f"rows must be a 1-D array of panel indices 0..{n - 1}.")
-    if len(np.unique(rows)) != len(rows):
-        raise ValueError("rows lists a panel twice; pass each fit once.")
-    if wbar.ndim != 4 or wbar.shape[1:] != (len(rows), stencil.max_neighbours, 3):
-        raise ValueError(
-            f"weights_bar must be (B, {len(rows)}, {stencil.max_neighbours}, 3); got {wbar.shape}."
-        )
+    c, nrm, rows, wbar = checked_vjp_arguments(stencil, centroids, normals, rows, weights_bar)
     c_bar = np.zeros((wbar.shape[0], n, 3))
     n_bar = np.zeros((wbar.shape[0], n, 3))
     _weights_vjp_kernel(
@@ -249,6 +258,31 @@ def weights_vjp(
         n_bar,
     )
     return c_bar, n_bar
+
+
+def fit_weights_vjp(
+    nodes: np.ndarray,
+    centroids: np.ndarray,
+    normals: np.ndarray,
+    stencil: Stencil,
+    rows: np.ndarray,
+    weights_bar: np.ndarray,
+    height_panels: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Reverse mode of :func:`solver.surface.fit_weights` over the fits ``rows``.
+
+    Returns (c̄, n̄) (B, N, 3) and the node bar (B, n_nodes, 3) of the polynomial fit's surface
+    reconstruction (None for the linear fit, whose weights see the nodes only through c and
+    n). ``height_panels``: see :func:`solver.polynomial_fit_derivatives.fit_geometry_vjp`.
+    """
+    if not isinstance(stencil, Stencil):
+        raise ValueError(f"stencil must be a Stencil; got {type(stencil).__name__}.")
+    if stencil.fit == "linear":
+        c_bar, n_bar = weights_vjp(centroids, normals, stencil, rows, weights_bar)
+        return c_bar, n_bar, None
+    from .polynomial_fit_derivatives import fit_geometry_vjp
+
+    return fit_geometry_vjp(nodes, centroids, normals, stencil, rows, weights_bar, height_panels)
 
 
 @numba.njit(cache=True, nogil=True)

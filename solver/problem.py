@@ -18,6 +18,7 @@ import numpy as np
 
 from .deformation import Deformation
 from .mesh import PanelMesh, normalise_symmetry
+from .surface import DEFAULT_GRADIENT, GRADIENT_FITS
 from .wake import Wake
 
 #: The plane of the design angles: "alpha" (pitch, x–z plane) or "beta" (sideslip, x–y plane).
@@ -100,6 +101,10 @@ class StratfordSettings:
     laminar : how L_lam is set
     n_free_iterations : iterations during which x_m, Cp,min, Vmax and L_lam are recomputed
         before they are frozen (Section 3.2.3)
+    panel_weights : (N,) fixed factors in [0, 1] on each panel's G (None: all 1): a soft edge
+        of the region, e.g. G tapered to zero towards a trailing edge or a junction corner
+        where the potential-flow pressure gradient is singular and G does not converge with
+        the mesh (the cases' choice and its measurement: docs/mesh_convergence.md)
     """
 
     g_crit: float = 0.35
@@ -109,6 +114,7 @@ class StratfordSettings:
     streamwise_axis: tuple[float, float, float] = (1.0, 0.0, 0.0)
     laminar: LaminarLength = field(default_factory=LaminarLength)
     n_free_iterations: int = 3
+    panel_weights: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -152,7 +158,10 @@ class ConstraintPoints:
 @dataclass(frozen=True, eq=False)
 class DesignProblem:
     """Everything one optimisation needs; ``wake_builder(nodes) -> Wake`` rebuilds the wake
-    when the trailing-edge nodes move (None for non-lifting bodies)."""
+    when the trailing-edge nodes move (None for non-lifting bodies); ``gradient`` is the
+    surface-gradient fit of V, Cp and ∇Cp: "cubic" (the default) or "quadratic" (the
+    second-order fits of :mod:`solver.polynomial_fit`), or "linear" (the first-order fit of
+    Eq. 3.23; docs/theory.md section 5)."""
 
     mesh: PanelMesh
     symmetry: tuple[str, ...]
@@ -162,8 +171,11 @@ class DesignProblem:
     stratford: StratfordSettings | None = None
     constraints: tuple[ConstraintPoints, ...] = ()
     wake_builder: Callable[[np.ndarray], Wake] | None = None
+    gradient: str = DEFAULT_GRADIENT
 
     def __post_init__(self) -> None:
+        if self.gradient not in GRADIENT_FITS:
+            raise ValueError(f"gradient must be one of {', '.join(GRADIENT_FITS)}; got {self.gradient!r}.")
         object.__setattr__(self, "symmetry", normalise_symmetry(self.symmetry))
         object.__setattr__(self, "constraints", tuple(self.constraints))
         if self.deformation.mesh is not self.mesh:

@@ -13,7 +13,8 @@ Recovery-region rule: G_i = 0 unless the panel lies downstream of the recovery s
 (x_i > x_m) with an adverse gradient (dC'p/dx > 0), C'p > 0 and x' > 0.
 Optional soft Heaviside weight (test case 1): G_i ← G_i / (1 + exp((Cp_i − a1)/a2)) (Eq. 3.40),
 evaluated as exp(−z)/(1 + exp(−z)) for z = (Cp_i − a1)/a2 > 0, the same function without
-overflow.
+overflow. Optional fixed panel weights w_i ∈ [0, 1] (``StratfordSettings.panel_weights``):
+G_i ← w_i G_i, a soft edge of the region (constants: they carry no derivative).
 Soft maximum over the region (Eq. 3.39 with its lost minus sign restored):
 
     G_M = Σ G_i e^(−a0 (Gmax − G_i)) S_i / Σ e^(−a0 (Gmax − G_i)) S_i
@@ -379,6 +380,9 @@ def stratford_constraint_and_partials(
     is_recovery = gate & active
 
     h, dh_dcp = _heaviside_weights(cp, settings.heaviside)
+    w_panel = _panel_weights(settings, n_panels)
+    h = h * w_panel  # the fixed panel weights act like the Heaviside weight (constant in Cp)
+    dh_dcp = dh_dcp * w_panel
     G = h * g_raw
 
     # --- soft maximum (Eq. 3.39) ---
@@ -418,6 +422,19 @@ def _heaviside_weights(cp, heaviside: tuple[float, float] | None) -> tuple[np.nd
     e = np.exp(np.where(pos, -z, z))
     h = np.where(pos, e / (1.0 + e), 1.0 / (1.0 + e))
     return h, -h * (1.0 - h) / a2
+
+
+def _panel_weights(settings: StratfordSettings, n_panels: int) -> np.ndarray:
+    """(N,) the settings' fixed panel weights, validated (ones without them)."""
+    if settings.panel_weights is None:
+        return np.ones(n_panels)
+    w = np.asarray(settings.panel_weights, dtype=float)
+    if w.shape != (n_panels,) or not np.all(np.isfinite(w)) or np.any(w < 0) or np.any(w > 1):
+        raise ValueError(
+            f"panel_weights must hold one weight in [0, 1] per panel ({n_panels}); got shape {w.shape}: "
+            "compute them on this mesh."
+        )
+    return w
 
 
 def stratford_constraint(cp, grad_cp, velocity, **kwargs) -> StratfordResult:

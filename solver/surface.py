@@ -1,5 +1,9 @@
 """Least-squares surface gradients: velocity, Cp and ∇Cp on the panels (docs/theory.md section 5).
 
+This module holds the first-order fit of Eq. 3.23 (``gradient="linear"``) and what every fit
+shares (the stencil type, :func:`fit_weights`, the fields); the second-order fits
+(``"cubic"``, the default, and ``"quadratic"``) are :mod:`solver.polynomial_fit`.
+
 The post-processing is split so that the adjoint can differentiate it piece by piece:
 
 1. :func:`build_stencil` (topology, once): which panels enter each panel's fit, and with which
@@ -46,6 +50,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.sparse
@@ -55,7 +60,16 @@ from .influence import image_signs
 from .mesh import PanelMesh, check_panel_mesh, normalise_symmetry
 from .streamwise_frame import streamwise_frame
 
+if TYPE_CHECKING:
+    from .polynomial_fit import PolynomialFit
+
 logger = logging.getLogger(__name__)
+
+#: the surface-gradient fits: "linear" (Eq. 3.23, first order), and the second-order fits
+#: "quadratic" and "cubic" of :mod:`solver.polynomial_fit` (the polynomial in each panel's
+#: tangent frame; cubic is the default: docs/theory.md section 5 and the module's docstring)
+GRADIENT_FITS = ("linear", "quadratic", "cubic")
+DEFAULT_GRADIENT = "cubic"
 
 #: cos 60°: neighbours whose normal is more than 60° from n_i are on "the other side" of an edge.
 COS_MAX_NORMAL_ANGLE = 0.5
@@ -88,11 +102,18 @@ class Stencil:
     levels : (N,) int
         How far the stencil had to be widened (see :func:`build_stencil`): 0 edge neighbours
         within 60°, 1 plus vertex neighbours within 60°, 2 plus the second ring within 60°,
-        3 plus every vertex neighbour whatever its angle.
+        3 plus every vertex neighbour whatever its angle. For the quadratic and cubic fits:
+        the rings of vertex neighbours taken (2, or up to 4 where two cannot carry the fit).
     is_well_conditioned : (N,) bool
         The fit passed the conditioning test (false only where even level 3 failed).
     symmetry : tuple of str
         Symmetry planes the stencil was built for.
+    fit : str
+        "linear" (the weights are :func:`gradient_weights`), "quadratic" or "cubic"
+        (:func:`solver.polynomial_fit.polynomial_weights`).
+    polynomial : PolynomialFit or None
+        What the quadratic and cubic fits keep from the original mesh (fit orders, frames,
+        surface rings); None for the linear fit.
     """
 
     neighbour_idx: np.ndarray
@@ -100,6 +121,8 @@ class Stencil:
     levels: np.ndarray
     is_well_conditioned: np.ndarray
     symmetry: tuple[str, ...] = field(default=())
+    fit: str = "linear"
+    polynomial: PolynomialFit | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         idx = np.ascontiguousarray(self.neighbour_idx, dtype=np.int64)
@@ -121,6 +144,10 @@ class Stencil:
             arr.flags.writeable = False
             object.__setattr__(self, name, arr)
         object.__setattr__(self, "symmetry", normalise_symmetry(self.symmetry))
+        if self.fit not in GRADIENT_FITS:
+            raise ValueError(f"fit must be one of {', '.join(GRADIENT_FITS)}; got {self.fit!r}.")
+        if (self.fit == "linear") != (self.polynomial is None):
+            raise ValueError("a quadratic or cubic stencil needs its PolynomialFit (and a linear one none).")
 
     @property
     def n_panels(self) -> int:
@@ -154,8 +181,28 @@ def _fit_quality(centres, frames, positions, mask):
     return mask.sum(axis=1), ratio
 
 
-def build_stencil(mesh: PanelMesh, symmetry=(), wake=None) -> Stencil:
+def build_stencil(mesh: PanelMesh, symmetry=(), wake=None, gradient: str = DEFAULT_GRADIENT) -> Stencil:
     """Neighbours of every panel for the least-squares surface gradient (docs/theory.md section 5).
+
+    ``gradient="cubic"`` (the default) or ``"quadratic"`` builds the stencil of the
+    second-order fit (:func:`solver.polynomial_fit.build_polynomial_stencil`: two rings, fit
+    orders, surface rings); ``gradient="linear"`` the first-order one of
+    :func:`build_linear_stencil`. The other arguments are those of :func:`build_linear_stencil`.
+    """
+    if gradient not in GRADIENT_FITS:
+        raise ValueError(
+            f"gradient must be one of {', '.join(GRADIENT_FITS)} (the surface-gradient fit); "
+            f"got {gradient!r}."
+        )
+    if gradient != "linear":
+        from .polynomial_fit import build_polynomial_stencil
+
+        return build_polynomial_stencil(mesh, symmetry, wake, degree=3 if gradient == "cubic" else 2)
+    return build_linear_stencil(mesh, symmetry, wake)
+
+
+def build_linear_stencil(mesh: PanelMesh, symmetry=(), wake=None) -> Stencil:
+    """Neighbours of every panel for the first-order least-squares gradient (Eq. 3.23).
 
     The rule, applied on the full body (the mesh and its images across the symmetry planes,
     welded at the planes), for panel i with normal n_i:
@@ -327,8 +374,9 @@ class _StencilBody:
 
 
 def _wake_barrier(mesh: PanelMesh, full: PanelMesh, signs: np.ndarray, wake, tol: float):
-    """``across(i, j)``: panel i (of ``mesh``) and panel j (of ``full``) lie on opposite sides
-    of a wake sheet where it leaves the body (the wake-line rule of :func:`build_stencil`).
+    """``across(i, j)``: panels i and j of ``full`` (its first N are those of ``mesh``) lie on
+    opposite sides of a wake sheet where it leaves the body (the wake-line rule of
+    :func:`build_stencil`).
 
     The lines and their images across the symmetry planes are mapped onto the nodes of the
     full body; an image line's normal is the reflected one, which keeps the sides of mirrored
@@ -364,7 +412,7 @@ def _wake_barrier(mesh: PanelMesh, full: PanelMesh, signs: np.ndarray, wake, tol
         n_edges_at[b] += 1
     corners = [set(row.tolist()) for row in full.corner_idx]
     line_nodes = set(np.nonzero(n_edges_at)[0].tolist())
-    on_line = [c & line_nodes for c in corners[: mesh.n_panels]]
+    on_line = [c & line_nodes for c in corners]
     centres = full.centroids
 
     def across(i: int, j: int) -> bool:
@@ -449,6 +497,10 @@ def gradient_weights(centroids: np.ndarray, normals: np.ndarray, stencil: Stenci
     c, nrm = c.astype(dtype, copy=False), nrm.astype(dtype, copy=False)
     if not isinstance(stencil, Stencil):
         raise ValueError(f"stencil must be a Stencil from build_stencil; got {type(stencil).__name__}.")
+    if stencil.fit != "linear":
+        raise ValueError(
+            f"gradient_weights is the first-order fit: use fit_weights for this {stencil.fit} stencil."
+        )
     n = stencil.n_panels
     if c.shape != (n, 3) or nrm.shape != (n, 3):
         raise ValueError(
@@ -478,6 +530,23 @@ def gradient_weights(centroids: np.ndarray, normals: np.ndarray, stencil: Stenci
     det = np.sum(c0 * adj[:, 0], axis=1)
     inv = adj / det[:, None, None]
     return np.einsum("nab,nkb->nka", inv, wdp)
+
+
+def fit_weights(nodes, centroids, normals, stencil: Stencil) -> np.ndarray:
+    """W (N, K, 3) of the stencil's fit: :func:`gradient_weights` (linear; ``nodes`` unused) or
+    :func:`solver.polynomial_fit.polynomial_weights` (quadratic, cubic: the nodes carry the
+    surface)."""
+    if not isinstance(stencil, Stencil):
+        raise ValueError(f"stencil must be a Stencil from build_stencil; got {type(stencil).__name__}.")
+    if stencil.fit == "linear":
+        return gradient_weights(centroids, normals, stencil)
+    if nodes is None:
+        raise ValueError(
+            f"the {stencil.fit} fit needs the mesh nodes (its surface reconstruction): pass nodes=."
+        )
+    from .polynomial_fit import polynomial_weights
+
+    return polynomial_weights(nodes, centroids, normals, stencil)
 
 
 def surface_gradient(values: np.ndarray, weights: np.ndarray, stencil: Stencil) -> np.ndarray:
@@ -578,7 +647,9 @@ class SurfaceFields:
         return self.cp.shape[0]
 
 
-def fields_from_potential(potential, centroids, normals, v_inf, stencil: Stencil) -> SurfaceFields:
+def fields_from_potential(
+    potential, centroids, normals, v_inf, stencil: Stencil, nodes=None
+) -> SurfaceFields:
     """:class:`SurfaceFields` from the surface potential and the geometry (pure function).
 
     Complex-step safe in ``potential``, ``centroids`` and ``normals`` (the chain
@@ -591,6 +662,7 @@ def fields_from_potential(potential, centroids, normals, v_inf, stencil: Stencil
     centroids, normals : (N, 3)
     v_inf : (F, 3) [m/s], non-zero
     stencil : Stencil
+    nodes : (n_nodes, 3) [m], the mesh nodes (needed by the quadratic and cubic fits)
     """
     phi = np.atleast_2d(np.asarray(potential))
     v_inf = np.atleast_2d(np.asarray(v_inf))
@@ -605,7 +677,7 @@ def fields_from_potential(potential, centroids, normals, v_inf, stencil: Stencil
     if not np.all(np.isfinite(phi)):
         raise ValueError("the potential contains NaN or inf: the flow solve failed.")
     nrm = np.asarray(normals)
-    weights = gradient_weights(centroids, nrm, stencil)
+    weights = fit_weights(nodes, centroids, nrm, stencil)
     velocity = surface_gradient(phi, weights, stencil)
     speed2 = np.sum(velocity * velocity, axis=-1)
     speed = np.sqrt(speed2)
@@ -628,7 +700,9 @@ def fields_from_potential(potential, centroids, normals, v_inf, stencil: Stencil
     )
 
 
-def surface_fields(solution: FlowSolution, stencil: Stencil | None = None) -> SurfaceFields:
+def surface_fields(
+    solution: FlowSolution, stencil: Stencil | None = None, gradient: str = DEFAULT_GRADIENT
+) -> SurfaceFields:
     """Velocity, Cp, ∇Cp and its streamwise/transverse parts for every freestream of a solution.
 
     Parameters
@@ -637,8 +711,10 @@ def surface_fields(solution: FlowSolution, stencil: Stencil | None = None) -> Su
         From :func:`solver.flow.solve_flow`; its mesh and symmetry planes are used.
     stencil : Stencil, optional
         From :func:`build_stencil` on the same mesh and planes; built when omitted, with the
-        solution's wake lines as barriers (pass it to reuse it across shapes: it depends on
-        the topology only).
+        solution's wake lines as barriers (pass it to reuse it across shapes of the mesh it
+        was built on: it stays fixed while the nodes move).
+    gradient : str
+        The fit of a stencil built here: "cubic" (default), "quadratic" or "linear".
 
     Returns
     -------
@@ -648,7 +724,7 @@ def surface_fields(solution: FlowSolution, stencil: Stencil | None = None) -> Su
         raise ValueError(f"solution must be a FlowSolution; got {type(solution).__name__}.")
     mesh = solution.mesh
     if stencil is None:
-        stencil = build_stencil(mesh, solution.symmetry, wake=solution.wake)
+        stencil = build_stencil(mesh, solution.symmetry, wake=solution.wake, gradient=gradient)
     if not isinstance(stencil, Stencil) or stencil.n_panels != mesh.n_panels:
         raise ValueError(
             f"the stencil must be a Stencil for this mesh's {mesh.n_panels} panels: "
@@ -659,4 +735,6 @@ def surface_fields(solution: FlowSolution, stencil: Stencil | None = None) -> Su
             f"the stencil was built for symmetry {stencil.symmetry} but the solution uses "
             f"{solution.symmetry}: rebuild it with build_stencil(mesh, {solution.symmetry!r})."
         )
-    return fields_from_potential(solution.potential, mesh.centroids, mesh.normals, solution.v_inf, stencil)
+    return fields_from_potential(
+        solution.potential, mesh.centroids, mesh.normals, solution.v_inf, stencil, nodes=mesh.nodes
+    )

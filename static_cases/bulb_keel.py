@@ -93,8 +93,15 @@ Conventions of this case
   ring quads with the flat-panel self term (:mod:`static_cases.keel_mesh` explains it); the
   ring cells are now triangles, and the solver's closure diagonal would remove it as well.
   G at the junction corners beside the trailing edge depends on the mesh (a corner
-  stagnation point): G_M(k = 0) = 0.37 / 0.49 here, 0.40 / 0.53 on a mesh about twice as
-  fine.
+  stagnation point): G_M(k = 0) = 0.37 / 0.49 here, 0.45 / 0.56 on the mesh with 2× the
+  panels and 0.74 / 0.88 with 4× (first-order fit, docs/mesh_convergence.md).
+- Mesh convergence: the region therefore leaves out the hull and bulb panels within 3 % of
+  the local fin chord of the fin's trailing edge or of either junction line, and tapers G to
+  full weight at 15 % (:mod:`static_cases.singular_edges`; the chord of the fin at the
+  panel's depth, clipped to the root and tip chords). With that G_M(k = 0) = 0.137 / 0.226
+  (0° / 4°) on the default mesh and 0.127 / 0.223 on the 4× one (−7 % / −1.5 %, cubic fit):
+  the original meets G_crit = 0.39 at both angles; the junction-corner G that the previous
+  bullets describe (and that the optimiser removed) is what grew with the mesh.
 - L_lam (``LaminarLength("panels")``, :func:`laminar_lengths`): linear in the ring's radial
   fraction across each fairing, from ``laminar_fin_m`` at the junction to
   ``laminar_hull_m`` (``laminar_bulb_m``) at the fairing's outer border: maxima at the hull
@@ -130,6 +137,7 @@ from solver.wake import Wake
 from .case import Case, CutLine, DisplayHints
 from .keel_mesh import KeelGeometry, KeelMesh, KeelResolution, build_keel_mesh
 from .params import NON_NEGATIVE, POSITIVE, Range, check_params
+from .singular_edges import stratford_region_near_edges
 
 NAME = "bulb_keel"
 SYMMETRY = ("z",)
@@ -586,12 +594,26 @@ def build(params: Params = Params()) -> Case:
     }
     region = deformation.moving_panel_idx
     strat_region = region[mesh.group_idx[region] != mesh.group_names.index("fin")]
+    # G does not converge next to the fin's trailing edge and its two junctions
+    # (static_cases.singular_edges); chords measured at the panel's depth on the fin
+    z_fin = np.clip(mesh.centroids[:, 2], g.fin_tip_z_m, g.fin_root_z_m)
+    loops = [
+        np.vstack([row, row[:1]]) for row in (mesh.nodes[km.fin_node_idx[0]], mesh.nodes[km.fin_node_idx[-1]])
+    ]
+    strat_region, strat_weights = stratford_region_near_edges(
+        strat_region,
+        mesh.centroids,
+        g.fin_chord(z_fin),
+        trailing_edges=[mesh.nodes[km.te_node_idx]],
+        junctions=loops,
+    )
     l_lam = laminar_lengths(km, p)
     stratford = StratfordSettings(
         g_crit=p.g_crit,
         a0=p.a0,
         heaviside=None,
         region_idx=strat_region,
+        panel_weights=strat_weights,
         streamwise_axis=(1.0, 0.0, 0.0),
         laminar=LaminarLength("panels", panel_values_m=tuple(l_lam.tolist())),
     )

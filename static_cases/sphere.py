@@ -3,7 +3,8 @@
 R = 1 m, the half y >= 0 on a symmetry plane, V∞ = (1, 0, 0) m/s, 578 panels by default
 (the dissertation's mesh; 2m² panels with m = 17, see :func:`solver.primitives.sphere_mesh`).
 There is no deformation patch: the case exists to show the exact solution Φ = 1.5 U x,
-Cp = 1 − 9/4 sin²θ next to the panel method's answer.
+Cp = 1 − 9/4 sin²θ next to the panel method's answer. It has no Stratford constraint; its F
+changes by +0.5 % from 578 to 2312 panels (docs/mesh_convergence.md).
 """
 
 from __future__ import annotations

@@ -53,15 +53,27 @@ Stratford constraint (Eqs. 3.35–3.40): what is ours
   x = 2.48 m), so C'p and x' of every upper-surface panel were referred to a minimum its flow
   never passed (G_M(0°) 0.48 with both surfaces against 0.41 with the upper one; at 8° both give
   0.54, the lower surface being a pressure side without a suction peak).
-- Where G is largest: at α = 8°, on the fuselage panels in the corner just ahead of the root
-  trailing edge (x ≈ 4.1 m, G ≈ 0.58: C'p ≈ 0.76, dC'p/dx ≈ 0.4 /m, x' ≈ 1.8 m), where the
-  recoveries of the wing's upper surface and of the fuselage meet; the wing's own trailing edge
-  outboard stays at G ≈ 0.49. At 0° the same corner reaches G ≈ 0.45 (recovery from the
-  mid-chord minimum, Cp,min = −0.69). Original G_M: 0.41 at 0°, 0.54 at 8°: the original
-  junction separates at 8° and not at 0°, the dissertation's starting point.
-- Geometry sensitivity (same mesh and settings, G_M at 0° / 8°): NACA 2412 0.35 / 0.48 and 2415
-  0.44 / 0.50 (too little camber), 4415 0.47 / 0.56, 4418 0.53 / 0.58 and 6412 0.48 / 0.60
-  (thick or highly cambered sections separate at 0° too); fuselage radius 0.45 m 0.44 / 0.60,
+- Mesh convergence (docs/mesh_convergence.md): G on the panels next to the wing's trailing
+  edge and next to the junction grows without bound as the mesh is refined (the trailing-edge
+  stagnation point of potential flow; the least accurate panels of the body along the corner),
+  and G_M followed it: 0.54 → 0.74 → 1.01 at 8° on 1426, 2861 and 5902 panels (first-order
+  fit). The region therefore leaves out the panels within 3 % of the local chord of either
+  line and tapers G to full weight at 15 %
+  (:mod:`static_cases.singular_edges`; the local chord is the wing's at the panel's span,
+  the root chord on the fuselage). With that G_M converges: 0.184 / 0.339 (0° / 8°) on the
+  default mesh, 0.181 / 0.340 on the 4× one (−1.7 % / +0.4 %, cubic fit). By this converged
+  criterion the original meets G_crit = 0.50 at both angles: the separation the bullets below
+  describe was carried by the panels beside the trailing edge at the root.
+- Before the taper (first-order fit, default mesh), where G was largest: at α = 8°, on the
+  fuselage panels in the corner just ahead of the root trailing edge (x ≈ 4.1 m, G ≈ 0.58:
+  C'p ≈ 0.76, dC'p/dx ≈ 0.4 /m, x' ≈ 1.8 m), where the recoveries of the wing's upper surface
+  and of the fuselage meet; the wing's own trailing edge outboard stayed at G ≈ 0.49. At 0°
+  the same corner reached G ≈ 0.45 (recovery from the mid-chord minimum, Cp,min = −0.69).
+  Original G_M: 0.41 at 0°, 0.54 at 8°, i.e. separated at 8° and not at 0°, the dissertation's
+  starting point.
+- Geometry sensitivity (same mesh and settings, before the taper, G_M at 0° / 8°): NACA 2412
+  0.35 / 0.48 and 2415 0.44 / 0.50 (too little camber), 4415 0.47 / 0.56, 4418 0.53 / 0.58 and
+  6412 0.48 / 0.60 (thick or highly cambered sections separate at 0° too); fuselage radius 0.45 m 0.44 / 0.60,
   0.65 m 0.40 / 0.50 (a thinner fuselage relative to the chord sharpens the corner). The default
   4412 on R = 0.55 m sits inside the window with margin at both angles; no incidence or other
   change was needed.
@@ -159,6 +171,7 @@ from solver.wing import parse_naca4
 from .case import Case, CutLine, DisplayHints
 from .junction_mesh import JunctionGeometry, JunctionMesh, MeshResolution, build_junction_mesh
 from .params import NON_NEGATIVE, POSITIVE, Range, check_params
+from .singular_edges import stratford_region_near_edges
 
 NAME = "wing_fuselage"
 SYMMETRY = ("y",)
@@ -557,6 +570,15 @@ def build(params: Params = Params()) -> Case:
         stratford_panels = fairing_panels[jm.panel_side[fairing_panels] > 0]
     else:
         stratford_panels = fairing_panels
+    # G does not converge next to the trailing edge and the junction (static_cases.singular_edges)
+    local_chords = g.chord(np.maximum(mesh.centroids[:, 1], g.fuselage_radius_m))
+    stratford_panels, stratford_weights = stratford_region_near_edges(
+        stratford_panels,
+        mesh.centroids,
+        local_chords,
+        trailing_edges=[mesh.nodes[jm.te_node_idx]],
+        junctions=[fairing.loop_points_m],
+    )
 
     R = p.fuselage_radius_m
     flow = FlowConditions(alphas_deg=(p.alpha1_deg, p.alpha2_deg), speed_m_s=p.speed_m_s, nu_m2_s=p.nu_m2_s)
@@ -565,6 +587,7 @@ def build(params: Params = Params()) -> Case:
         a0=p.a0,
         heaviside=None,
         region_idx=stratford_panels,
+        panel_weights=stratford_weights,
         laminar=LaminarLength(
             "linear",
             values_m=(p.laminar_length_fuselage_m, p.laminar_length_wing_m),

@@ -76,6 +76,17 @@ def is_running(pid: int) -> bool:
     return stat[stat.rindex(")") + 2] != "Z"
 
 
+def ready_session(server: Server) -> dict:
+    """/api/session once the fresh server's interactive session has its first state (404
+    "starting" until then: the first solve loads the numba kernels and builds the stencil)."""
+    deadline = time.monotonic() + START_TIMEOUT_S
+    while True:
+        reply = server.client.get("/api/session")
+        if reply.status_code == 200 or time.monotonic() > deadline:
+            return reply.json()
+        time.sleep(0.1)
+
+
 class Server:
     """``python -m workbench --port 0 --api-port P --db DB`` in a subprocess."""
 
@@ -207,7 +218,7 @@ def test_killed_server_run_is_interrupted_then_resumed_to_the_end(tmp_path, serv
 
     resumed = second.client.post(f"/api/runs/{run_id}/resume")
     assert resumed.status_code == 202, resumed.text
-    session = second.client.get("/api/session").json()
+    session = ready_session(second)
     assert session["locked_by_run"] == run_id  # the browser follows the API's run
 
     shown = []

@@ -527,7 +527,12 @@ def test_stratford_region_is_the_fairing_surfaces_and_l_lam_is_linear_across_the
     assert (s.g_crit, s.a0, s.heaviside) == (0.39, 100.0, None)
     fin = mesh.group_names.index("fin")
     moving = d.moving_panel_idx
-    assert set(s.region_idx) == set(moving[mesh.group_idx[moving] != fin])
+    fairings = moving[mesh.group_idx[moving] != fin]
+    # without the panels next to the fin's trailing edge and its junctions, G tapered to full
+    # weight at 15 % of the fin chord (static_cases.singular_edges)
+    assert set(s.region_idx) < set(fairings) and len(s.region_idx) > 0.5 * len(fairings)
+    assert np.all(s.panel_weights[np.setdiff1d(fairings, s.region_idx)] == 0.0)
+    assert np.all(s.panel_weights[s.region_idx] > 0.0)
     assert set(case.problem.cost.region_idx) == set(moving)  # F over the whole patches
     lam = s.laminar
     assert lam.mode == "panels"

@@ -1,4 +1,4 @@
-"""Bulb keel (dissertation Section 4.4): SQP lowers F on both fairings and meets Stratford.
+"""Bulb keel (dissertation Section 4.4): SQP lowers F on both fairings and keeps Stratford.
 
 References
 ----------
@@ -34,9 +34,11 @@ def test_optimisation_at_w_half_lowers_f_meets_stratford_and_stays_symmetric():
     assert res.status in ("converged", "iteration_limit"), res.message
     g_crit = problem.stratford.g_crit
     assert g_crit == 0.39
-    # the original's junction corner beside the trailing edge violates the limit at 4° ...
-    assert first.G_M.max() > g_crit + 0.02
-    # ... the optimised shape meets it at both angles, with a lower cost
+    # with G tapered next to the fin's trailing edge and junctions (static_cases.singular_edges:
+    # the mesh-converged G_M, 0.27 at 4°) the original meets the limit; it had violated it only
+    # through the panels beside the trailing-edge corner, whose G grows with the mesh
+    assert first.G_M.max() < g_crit - 0.05
+    # the optimised shape still meets it at both angles, with a lower cost
     assert np.all(last.G_M <= g_crit + FEASIBILITY_TOL)
     assert last.is_feasible
     assert last.F < first.F - 0.05 * first.F

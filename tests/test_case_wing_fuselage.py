@@ -424,7 +424,14 @@ def test_stratford_number_on_the_fairing(case, jm, evaluation):
     _, e = evaluation
     region = case.problem.stratford.region_idx
     moving = case.problem.deformation.moving_panel_idx
-    assert np.array_equal(region, moving[jm.panel_side[moving] == 1])  # above the wing
+    upper = moving[jm.panel_side[moving] == 1]  # the fairing above the wing ...
+    # ... without the panels within 3 % of the local chord of the trailing edge or the junction,
+    # and G tapered to full weight at 15 % (static_cases.singular_edges)
+    weights = case.problem.stratford.panel_weights
+    assert np.all(np.isin(region, upper)) and 0.6 * len(upper) < len(region) < len(upper)
+    left_out = np.setdiff1d(upper, region)
+    assert np.all(weights[left_out] == 0.0) and np.all(weights[region] > 0.0)
+    assert 0.2 * len(region) < np.sum(weights[region] == 1.0) < len(region)
     # the recovery starts are those of the upper surface: at 8° the root's suction peak at its
     # leading edge, at 0° the wing's mid-chord minimum (not the lower surface's nose)
     g = jm.geometry
@@ -434,12 +441,12 @@ def test_stratford_number_on_the_fairing(case, jm, evaluation):
     assert abs(par8.x_m - x_le_root) < 0.05 * P.wing_root_chord_m
     assert 0.2 < (par0.x_m - x_le_root) / P.wing_root_chord_m < 0.4
     both = wf.build(wf.Params(stratford_surface="both"))
-    assert len(both.problem.stratford.region_idx) == len(moving)
+    assert len(region) < len(both.problem.stratford.region_idx) < len(moving)
     cp0 = e.fields.cp[0]
     i_both = moving[np.argmin(cp0[moving])]
     assert jm.panel_side[i_both] == -1 and c[i_both, 0] - x_le_root < 0.05 * P.wing_root_chord_m
     g_m = e.G_M
-    assert g_m.shape == (2,) and np.all(np.isfinite(g_m)) and np.all((g_m > 0.2) & (g_m < 1.0))
+    assert g_m.shape == (2,) and np.all(np.isfinite(g_m)) and np.all((g_m > 0.1) & (g_m < 1.0))
     for r in e.stratford:
         g = np.real(r.g_panels)
         assert np.all(g[np.setdiff1d(np.arange(len(g)), region)] == 0.0)

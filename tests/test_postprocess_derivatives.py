@@ -5,7 +5,8 @@ forward function it reverses (exact to rounding), through the identity
 ⟨x̄, dx/dε⟩ = ⟨ȳ, dy/dε⟩; for the gradient transpose, the sparse operator of
 solver.surface.gradient_operator. The cases include symmetry-plane images in the stencil,
 triangles, the biased cost, the Heaviside weight, a per-panel L_lam, a region and a stagnation
-panel (where the flow direction depends on the normal).
+panel (where the flow direction depends on the normal). The weights here are the first-order
+fit's; the reverse mode of the second-order fits is tested in tests/test_polynomial_fit.py.
 """
 
 import numpy as np
@@ -36,7 +37,7 @@ X_HAT = np.array([1.0, 0.0, 0.0])
 
 def half_sphere():
     mesh = sphere_mesh(200, half=True)
-    return mesh, build_stencil(mesh, ("y",))
+    return mesh, build_stencil(mesh, ("y",), gradient="linear")
 
 
 def test_surface_gradient_vjp_equals_the_operator_transpose():

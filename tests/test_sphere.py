@@ -18,6 +18,10 @@ from solver.forces import force_coefficients
 from solver.primitives import sphere_mesh
 from solver.surface import build_stencil, surface_fields
 
+# The convergence claims of the first-order fit (the dissertation's Eq. 3.23 and Fig. 4.1a)
+# are tested with gradient="linear"; the default second-order fit is verified on these and
+# other meshes in tests/test_surface_accuracy.py.
+
 SERIES = (200, 578, 1150, 2000)  # half-sphere panel counts (the mesh rounds them to 2 m²)
 
 
@@ -43,7 +47,7 @@ def series():
     for n in SERIES:
         mesh = sphere_mesh(n)
         sol = solve_flow(mesh, alphas_deg=0.0, speed=2.0, symmetry="y")
-        out.append((mesh, sol, surface_fields(sol)))
+        out.append((mesh, sol, surface_fields(sol, gradient="linear")))
     return out
 
 
@@ -158,10 +162,12 @@ def test_dalembert_on_centrally_symmetric_meshes(axes):
         assert np.max(np.abs(f.CF)) < 1e-13
 
 
-def test_dalembert_on_an_egg_scales_with_the_discretisation():
+@pytest.mark.parametrize("gradient", ["linear", "cubic"])
+def test_dalembert_on_an_egg_scales_with_the_discretisation(gradient):
     """Reference: d'Alembert on a body without fore–aft symmetry (an egg: the sphere stretched to
     1.5 in x with its section scaled by 1 + x/4): |F|/(q S_wet) → 0 as N grows, fitted order
-    about −1 (measured 6.5e-4, 2.9e-4, 1.6e-4 at 200, 578, 1152 panels: slope −0.81)."""
+    about −1 (measured at 200, 578, 1152 panels: 6.5e-4, 2.9e-4, 1.6e-4, slope −0.81 with the
+    linear fit; 3.1e-4, 1.3e-4, 7.6e-5, slope −0.80 with the cubic one)."""
     ns, residual = [], []
     for n in (200, 578, 1150):
         base = sphere_mesh(n)
@@ -169,7 +175,7 @@ def test_dalembert_on_an_egg_scales_with_the_discretisation():
         scale = 1.0 + 0.25 * x[:, :1]
         egg = base.with_nodes(np.c_[1.5 * x[:, 0], x[:, 1:] * scale])
         sol = solve_flow(egg, alphas_deg=(0.0, 10.0), symmetry="y")
-        fields = surface_fields(sol)
+        fields = surface_fields(sol, gradient=gradient)
         wetted = 2 * egg.areas.sum()
         worst = 0.0
         for k in range(2):
@@ -182,10 +188,13 @@ def test_dalembert_on_an_egg_scales_with_the_discretisation():
     assert residual[-1] < 0.3 / ns[-1]
 
 
-def test_munk_moment_of_a_prolate_spheroid():
+@pytest.mark.parametrize("gradient", ["linear", "cubic"])
+def test_munk_moment_of_a_prolate_spheroid(gradient):
     """Reference: Munk's moment M/q = Vol (k2 − k1) sin 2α on a 2:1 prolate spheroid (Lamb §114:
     k1 = α0/(2 − α0), k2 = β0/(2 − β0)); positive = nose up (x downstream, z up), so it is
-    destabilising. The error falls like 1/N (fitted); measured 2.5 % at 200, 0.41 % at 1152."""
+    destabilising. The error falls like 1/N or faster (fitted); measured 2.5 % at 200 and
+    0.41 % at 1152 panels with the linear fit (slope −1.0), 0.30 %, 0.056 %, 0.026 % at 200,
+    578, 1152 with the cubic one (slope −1.4)."""
     e = np.sqrt(1 - 0.25)
     log_term = np.log((1 + e) / (1 - e))
     a0 = 2 * (1 - e**2) / e**3 * (0.5 * log_term - e)
@@ -198,24 +207,30 @@ def test_munk_moment_of_a_prolate_spheroid():
         base = sphere_mesh(n)
         spheroid = base.with_nodes(base.nodes * np.array([2.0, 1.0, 1.0]))
         sol = solve_flow(spheroid, alphas_deg=10.0, symmetry="y")
-        cp = surface_fields(sol).cp[0]
+        cp = surface_fields(sol, gradient=gradient).cp[0]
         f = force_coefficients(spheroid, cp, "y", sol.v_inf[0], 4.0, 2.0, 1.0, (0.3, 0.0, 0.1))
         assert abs(f.M_over_q[0]) < 1e-12 and abs(f.M_over_q[2]) < 1e-12
         assert np.isclose(f.CM[1], f.M_over_q[1] / (4.0 * 2.0))
         ns.append(spheroid.n_panels)
         errors.append(abs(f.M_over_q[1] / munk - 1))
-    assert errors[-1] < 6e-3
     slope = np.polyfit(np.log(ns), np.log(errors), 1)[0]
-    assert -1.3 < slope < -0.8, (errors, slope)
+    if gradient == "linear":
+        assert errors[-1] < 6e-3
+        assert -1.3 < slope < -0.8, (errors, slope)
+    else:
+        assert errors[-1] < 5e-4
+        assert slope < -1.1, (errors, slope)
 
 
 def test_stencil_is_reusable_across_shapes():
-    """The stencil depends on the topology only: the one built on the sphere serves the
-    spheroid scaled from it, giving the same fields as a freshly built one."""
+    """The first-order stencil depends on the topology only: the one built on the sphere serves
+    the spheroid scaled from it, giving the same fields as a freshly built one. (The
+    second-order fits also keep choices made on the original geometry, e.g. the nearest
+    neighbours of a pole fan; they too stay fixed while the shape changes.)"""
     base = sphere_mesh(200)
     spheroid = base.with_nodes(base.nodes * np.array([2.0, 1.0, 1.0]))
     sol = solve_flow(spheroid, alphas_deg=5.0, symmetry="y")
-    reused = surface_fields(sol, build_stencil(base, "y"))
-    fresh = surface_fields(sol)
+    reused = surface_fields(sol, build_stencil(base, "y", gradient="linear"))
+    fresh = surface_fields(sol, gradient="linear")
     np.testing.assert_array_equal(fresh.stencil.neighbour_idx, reused.stencil.neighbour_idx)
     np.testing.assert_allclose(reused.grad_cp, fresh.grad_cp, rtol=0, atol=1e-14)

@@ -1,5 +1,8 @@
 """Least-squares surface gradients, stencils and pressure forces (solver.surface, solver.forces).
 
+The fit tests here are those of the first-order fit (``gradient="linear"``, Eq. 3.23); the
+second-order fits have theirs in tests/test_polynomial_fit.py and tests/test_surface_accuracy.py.
+
 References: docs/theory.md section 5 (the weighted least-squares fit in the panel plane, Eq. 3.23),
 section 3 (images), exactness of a linear fit for linear data on flat stencils, the divergence
 theorem (buoyancy of a linear pressure field: Archimedes), and complex-step derivatives against
@@ -129,7 +132,7 @@ def test_complex_step_of_geometry_and_weights_matches_central_differences():
     """Reference: central differences. The chain nodes → panel_geometry → gradient_weights →
     Cp, ∇Cp → F/q, M/q is analytic (no abs/norm/conjugation), so its complex step is exact."""
     mesh = sphere_mesh(200)
-    stencil = build_stencil(mesh, "y")  # includes image neighbours
+    stencil = build_stencil(mesh, "y", gradient="linear")  # includes image neighbours
     dx = np.random.default_rng(1).standard_normal(mesh.nodes.shape)
     v_inf = np.array([[1.0, 0.0, 0.0]])
 
@@ -160,7 +163,7 @@ def test_complex_step_of_geometry_and_weights_matches_central_differences():
 def test_weights_equal_the_two_by_two_fit_of_method_md():
     """Reference: docs/theory.md section 5's 2×2 normal equations in the panel frame (e1, e2)."""
     mesh = sphere_mesh(200)
-    stencil = build_stencil(mesh, "y")
+    stencil = build_stencil(mesh, "y", gradient="linear")
     w3 = gradient_weights(mesh.centroids, mesh.normals, stencil)
     e1, e2 = mesh.frames[:, 0], mesh.frames[:, 1]
     mask = stencil.is_neighbour
@@ -188,7 +191,7 @@ def test_linear_field_exact_on_an_irregular_flat_mesh():
     (any a: the gradient is its tangential projection), including the widened corner stencils
     and triangles of an open irregular sheet."""
     mesh = flat_mesh()
-    stencil = build_stencil(mesh)
+    stencil = build_stencil(mesh, gradient="linear")
     assert np.any(stencil.levels > LEVEL_EDGE)  # the sheet's corners needed widening
     assert np.all(stencil.is_well_conditioned)
     w = gradient_weights(mesh.centroids, mesh.normals, stencil)
@@ -201,7 +204,7 @@ def test_linear_field_exact_on_every_face_of_a_box_corners_included():
     """Reference: as above, face by face: the 60° rule keeps each stencil on its own face, so
     the fit is coplanar and exact even for the corner panels that need vertex neighbours."""
     mesh = box_mesh([-1, -0.5, 0.2], [1.5, 0.5, 1.0], 3)
-    stencil = build_stencil(mesh)
+    stencil = build_stencil(mesh, gradient="linear")
     assert np.all(stencil.is_well_conditioned)
     assert np.sum(stencil.levels == LEVEL_VERTEX) == 24  # 4 corner panels on each of 6 faces
     mask = stencil.is_neighbour
@@ -219,7 +222,7 @@ def test_linear_field_exact_on_a_curved_mesh_with_images():
     offsets' normal parts carry no data and the fit is exact although the mesh is curved; the
     half tube uses its y-images (f is symmetric under y → −y)."""
     mesh = half_tube()
-    stencil = build_stencil(mesh, "y")
+    stencil = build_stencil(mesh, "y", gradient="linear")
     on_plane = np.any(stencil.neighbour_signs[..., 1] < 0, axis=1)
     assert on_plane.sum() == 2 * 8  # the panels along both long edges see their own images
     w = gradient_weights(mesh.centroids, mesh.normals, stencil)
@@ -236,7 +239,7 @@ def test_linear_field_on_a_sphere_is_consistent_to_second_order():
     a = np.array([1.0, 0.0, 0.6])
     for n in (200, 578, 2000):
         mesh = sphere_mesh(n)
-        stencil = build_stencil(mesh, "y")
+        stencil = build_stencil(mesh, "y", gradient="linear")
         w = gradient_weights(mesh.centroids, mesh.normals, stencil)
         err = np.linalg.norm(
             surface_gradient(mesh.centroids @ a, w, stencil) - _tangential(a, mesh.normals), axis=1
@@ -256,7 +259,7 @@ def test_stencil_images_and_pole_triangles_on_the_half_sphere():
     """docs/theory.md section 5: edge neighbours within 60°, plus the image of a panel on the plane;
     every panel of the UV sphere (pole fans included) is served by level 0."""
     mesh = sphere_mesh(578)
-    stencil = build_stencil(mesh, "y")
+    stencil = build_stencil(mesh, "y", gradient="linear")
     assert stencil.symmetry == ("y",)
     assert np.all(stencil.levels == LEVEL_EDGE) and np.all(stencil.is_well_conditioned)
     is_image = stencil.neighbour_signs[..., 1] < 0  # (N, K)
@@ -278,7 +281,7 @@ def test_stencil_images_at_two_planes():
     (the x-face corner panel both); image and widened stencils reproduce linear fields that are
     even in y and z, as the images require."""
     mesh = box_mesh([-1, 0, 0], [1, 0.6, 0.8], 3, drop=("y-", "z-"))
-    stencil = build_stencil(mesh, "yz")
+    stencil = build_stencil(mesh, "yz", gradient="linear")
     assert np.all(stencil.is_well_conditioned)
     patterns = {tuple(s) for s in stencil.neighbour_signs[stencil.is_neighbour]}
     assert (1.0, -1.0, 1.0) in patterns and (1.0, 1.0, -1.0) in patterns
@@ -292,7 +295,7 @@ def test_coarse_and_degenerate_meshes_never_give_nan(caplog):
     """A cube of six panels has nothing within 60° (level 3, still well-conditioned); a lone
     panel has no neighbours at all: logged, and its gradient is the finite minimum-norm zero."""
     cube = box_mesh([0, 0, 0], [1, 1, 1], 1)
-    stencil = build_stencil(cube)
+    stencil = build_stencil(cube, gradient="linear")
     assert np.all(stencil.levels == LEVEL_ANY_ANGLE) and np.all(stencil.is_well_conditioned)
     w = gradient_weights(cube.centroids, cube.normals, stencil)
     assert np.all(np.isfinite(w))
@@ -300,7 +303,7 @@ def test_coarse_and_degenerate_meshes_never_give_nan(caplog):
     square = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.0]])
     lone = PanelMesh(square, np.array([[0, 1, 2, 3]]))
     with caplog.at_level(logging.WARNING, logger="solver.surface"):
-        stencil = build_stencil(lone)
+        stencil = build_stencil(lone, gradient="linear")
     assert "no well-conditioned" in caplog.text
     assert not stencil.is_well_conditioned[0]
     w = gradient_weights(lone.centroids, lone.normals, stencil)
@@ -312,7 +315,7 @@ def test_sparse_operator_equals_direct_evaluation():
     """Reference: surface_gradient; G is the same linear map (and Gᵀ its reverse mode)."""
     rng = np.random.default_rng(3)
     for mesh, sym in ((sphere_mesh(200), "y"), (box_mesh([0, 0, 0], [1, 1, 2], 3), ())):
-        stencil = build_stencil(mesh, sym)
+        stencil = build_stencil(mesh, sym, gradient="linear")
         w = gradient_weights(mesh.centroids, mesh.normals, stencil)
         op = gradient_operator(w, stencil, mesh.n_panels)
         assert op.shape == (3 * mesh.n_panels, mesh.n_panels)
@@ -358,13 +361,14 @@ def test_stagnation_falls_back_to_the_projected_freestream():
     np.testing.assert_allclose(s[side], np.tile([1.0, 0, 0], (side.sum(), 1)), atol=1e-14)
 
 
-def test_fields_of_a_uniform_flow_potential():
+@pytest.mark.parametrize("gradient", ["linear", "quadratic", "cubic"])
+def test_fields_of_a_uniform_flow_potential(gradient):
     """Reference: Φ = V∞·x on a flat sheet (the sheet's exact tangential velocity): V = P V∞,
-    Cp = 1 − |P V∞|²/U² constant, ∇Cp = 0."""
+    Cp = 1 − |P V∞|²/U² constant, ∇Cp = 0; every fit reproduces a linear field on a plane."""
     mesh = flat_mesh(seed=2)
     v_inf = np.array([[1.0, 0.2, -0.1], [0.0, 1.0, 1.0]])
     mu = -(mesh.centroids @ v_inf.T).T
-    fields = surface_fields(_fake_solution(mesh, mu, v_inf))
+    fields = surface_fields(_fake_solution(mesh, mu, v_inf), gradient=gradient)
     for k in range(2):
         pv = _tangential(v_inf[k], mesh.normals)
         np.testing.assert_allclose(fields.velocity[k], pv, atol=1e-12)
@@ -387,7 +391,7 @@ def test_surface_fields_validates_its_inputs():
     with pytest.raises(ValueError, match="corners"):
         panel_geometry(np.zeros((3, 3, 3)), np.zeros(3, bool))
     with pytest.raises(ValueError, match="shape"):
-        gradient_weights(mesh.centroids[:10], mesh.normals[:10], build_stencil(mesh, "y"))
+        gradient_weights(mesh.centroids[:10], mesh.normals[:10], build_stencil(mesh, "y", gradient="linear"))
     with pytest.raises(ValueError, match="neighbour_signs"):
         Stencil(np.zeros((2, 1), int), np.ones((2, 2, 3)), np.zeros(2), np.ones(2, bool))
 
