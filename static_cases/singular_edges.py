@@ -15,8 +15,8 @@ whose centroid lies within 3 % of the local chord of such a line, and taper G sm
 smoothstep in the distance) from zero there to full weight at 15 % of the local chord
 (``StratfordSettings.panel_weights``). The weights are fixed on the original mesh, like the
 region itself: the panels near a junction stay near it when the fairing moves. Measured
-(cubic fit, default → 4× the panels): G_M(8°) of the wing–fuselage case 0.337 → 0.341
-(+1.3 %), G_M(4°) of the keel 0.226 → 0.223 (−1.5 %); the taper at the trailing edge is what
+(cubic fit, default → 4× the panels): G_M(8°) of the wing–fuselage case 0.339 → 0.340
+(+0.4 %), G_M(4°) of the keel 0.226 → 0.223 (−1.5 %); the taper at the trailing edge is what
 sets the value (0.54 → 0.34 at 8° on the wing–fuselage case), and a narrower one at the
 junctions (2–8 % of the chord) leaves the wing–fuselage case unchanged to 0.5 % but moves the
 keel's G_M(4°) by −9 % between the meshes.

@@ -63,7 +63,9 @@ Stratford constraint (Eqs. 3.35–3.40): what is ours
   the root chord on the fuselage). With that G_M converges: 0.184 / 0.339 (0° / 8°) on the
   default mesh, 0.181 / 0.340 on the 4× one (−1.7 % / +0.4 %, cubic fit). By this converged
   criterion the original meets G_crit = 0.50 at both angles: the separation the bullets below
-  describe was carried by the panels beside the trailing edge at the root.
+  describe was carried by the panels beside the trailing edge at the root. The cost is not
+  tapered and converges less well: F_w(k = 0) 17.25, 18.89, 21.40 on 1426, 2861 and 5902
+  panels (+24 %).
 - Before the taper (first-order fit, default mesh), where G was largest: at α = 8°, on the
   fuselage panels in the corner just ahead of the root trailing edge (x ≈ 4.1 m, G ≈ 0.58:
   C'p ≈ 0.76, dC'p/dx ≈ 0.4 /m, x' ≈ 1.8 m), where the recoveries of the wing's upper surface
