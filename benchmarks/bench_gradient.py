@@ -20,12 +20,13 @@ second G_M; with ``recovery="streamline"`` it traces the region's streamlines);
 slsqp_free_phase_iteration_s is the mean per iteration of a run whose parameters are recomputed
 every iteration (``protocol="continue"``, 3 iterations, that final evaluation included).
 
-    python benchmarks/bench_gradient.py [--repeat 3]
+    python benchmarks/bench_gradient.py [--repeat 3] [--gradient cubic|quadratic|linear]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -95,8 +96,11 @@ def best_of(fn, repeat):
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--gradient", default=None, help="surface-gradient fit (default: the problem's)")
     args = parser.parse_args(argv)
     problem = spheroid_problem()
+    if args.gradient is not None:
+        problem = dataclasses.replace(problem, gradient=args.gradient)
     evaluator = Evaluator(problem)
     rng = np.random.default_rng(0)
     k0 = 0.01 * rng.standard_normal(evaluator.n_design)
@@ -145,6 +149,7 @@ def main(argv=None) -> int:
     slsqp_free_iteration_s = (time.perf_counter() - t0) / max(free.n_iter, 1)
 
     out = {
+        "gradient": problem.gradient,
         "n_panels": problem.mesh.n_panels,
         "n_design": evaluator.n_design,
         "n_moving_panels": int(len(problem.deformation.moving_panel_idx)),

@@ -18,6 +18,7 @@ import numpy as np
 
 from .deformation import Deformation
 from .mesh import PanelMesh, normalise_symmetry
+from .surface import DEFAULT_GRADIENT, GRADIENT_FITS
 from .wake import Wake
 
 #: The plane of the design angles: "alpha" (pitch, x–z plane) or "beta" (sideslip, x–y plane).
@@ -126,6 +127,10 @@ class StratfordSettings:
         before they are frozen (Section 3.2.3)
     recovery : "streamline" (Cp,min and x_m per panel, from the pressure minimum upstream on
         the panel's own surface streamline) or "region" (one minimum for the whole region)
+    panel_weights : (N,) fixed factors in [0, 1] on each panel's G (None: all 1): a soft edge
+        of the region, e.g. G tapered to zero towards a trailing edge or a junction corner
+        where the potential-flow pressure gradient is singular and G does not converge with
+        the mesh (the cases' choice and its measurement: docs/mesh_convergence.md)
     """
 
     g_crit: float = 0.35
@@ -136,6 +141,7 @@ class StratfordSettings:
     laminar: LaminarLength = field(default_factory=LaminarLength)
     n_free_iterations: int = 3
     recovery: RecoveryMode = "streamline"
+    panel_weights: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -181,7 +187,10 @@ class DesignProblem:
     """Everything one optimisation needs; ``wake_builder(nodes) -> Wake`` rebuilds the wake
     when the trailing-edge nodes move (None for non-lifting bodies); ``check_intersections``
     refuses every shape whose moving panels cross the surface or its images
-    (:mod:`solver.self_intersection`) before its flow is solved."""
+    (:mod:`solver.self_intersection`) before its flow is solved; ``gradient`` is the
+    surface-gradient fit of V, Cp and ∇Cp: "cubic" (the default) or "quadratic" (the
+    second-order fits of :mod:`solver.polynomial_fit`), or "linear" (the first-order fit of
+    Eq. 3.23; docs/theory.md section 5)."""
 
     mesh: PanelMesh
     symmetry: tuple[str, ...]
@@ -192,8 +201,11 @@ class DesignProblem:
     constraints: tuple[ConstraintPoints, ...] = ()
     wake_builder: Callable[[np.ndarray], Wake] | None = None
     check_intersections: bool = False
+    gradient: str = DEFAULT_GRADIENT
 
     def __post_init__(self) -> None:
+        if self.gradient not in GRADIENT_FITS:
+            raise ValueError(f"gradient must be one of {', '.join(GRADIENT_FITS)}; got {self.gradient!r}.")
         object.__setattr__(self, "symmetry", normalise_symmetry(self.symmetry))
         object.__setattr__(self, "constraints", tuple(self.constraints))
         if self.deformation.mesh is not self.mesh:

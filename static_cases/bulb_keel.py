@@ -97,8 +97,19 @@ Conventions of this case
   ring quads with the flat-panel self term (:mod:`static_cases.keel_mesh` explains it); the
   ring cells are now triangles, and the solver's closure diagonal would remove it as well.
   G at the junction corners beside the trailing edge depends on the mesh (a corner
-  stagnation point): G_M(k = 0) = 0.37 / 0.49 here, 0.40 / 0.53 on a mesh about twice as
-  fine.
+  stagnation point): G_M(k = 0) = 0.37 / 0.49 here, 0.45 / 0.56 on the mesh with 2× the
+  panels and 0.74 / 0.88 with 4× (first-order fit, one recovery for the region, the earlier
+  fixed L_lam; docs/mesh_convergence.md).
+- Mesh convergence: the region therefore leaves out the hull and bulb panels within 3 % of
+  the local fin chord of the fin's trailing edge or of either junction line, and tapers G to
+  full weight at 15 % (:mod:`static_cases.singular_edges`; the chord of the fin at the
+  panel's depth, clipped to the root and tip chords). Measured with one recovery for the
+  region and the fixed L_lam: G_M(k = 0) = 0.137 / 0.226 (0° / 4°) on the default mesh and
+  0.127 / 0.223 on the 4× one (−7 % / −1.5 %, cubic fit). With the defaults (recovery per
+  streamline, L_lam traced per angle, cubic fit) G_M(k = 0) = 0.181 / 0.259 (linear fit
+  0.155 / 0.282; without the panel weights, the region still trimmed at 3 %, 0.346 / 0.422):
+  the original meets G_crit = 0.39 at both angles; the junction-corner G that the previous
+  bullet describes (and that the optimiser removed) is what grew with the mesh.
 - L_lam: linear in the ring's radial fraction across each fairing, from the fin's length at
   the junction to the hull's (bulb's) at the fairing's outer border: maxima at the hull and
   bulb, minima at the fin (Section 4.4.1), for one fairing or both. By default
@@ -106,9 +117,10 @@ Conventions of this case
   ∫ (V/Vmax)⁵ ds (port and starboard averaged, each from the attachment to the pressure
   minimum upstream of its seed, with that minimum's Vmax), recomputed with the other Stratford
   parameters and so for each leeway angle; on the original shape fin / hull / bulb 0.12 /
-  2.91 / 0.65 m at 0° and 0.19 / 2.95 / 0.52 m at 4°, G_M = 0.430 / 0.441. ``laminar="fixed"`` keeps one law
-  (``LaminarLength("panels")``, :func:`laminar_lengths`) for both angles with the round
-  lengths ``laminar_fin_m``, ``laminar_hull_m``, ``laminar_bulb_m`` (G_M = 0.388 / 0.459).
+  2.91 / 0.65 m at 0° and 0.19 / 2.95 / 0.52 m at 4° (first-order fit, before the taper:
+  G_M = 0.430 / 0.441). ``laminar="fixed"`` keeps one law (``LaminarLength("panels")``,
+  :func:`laminar_lengths`) for both angles with the round lengths ``laminar_fin_m``,
+  ``laminar_hull_m``, ``laminar_bulb_m`` (before the taper G_M = 0.388 / 0.459).
   The dissertation optimised the fairings one after the other
   (``fairings="hull_fin"``, then ``"fin_bulb"``); the default optimises both at once (each panel's
   recovery measured on its own streamline; with ``recovery="region"`` one Cp,min and x_m served
@@ -138,6 +150,7 @@ from solver.wake import Wake
 from .case import Case, CutLine, DisplayHints
 from .keel_mesh import KeelGeometry, KeelMesh, KeelResolution, build_keel_mesh
 from .params import NON_NEGATIVE, POSITIVE, Range, check_params
+from .singular_edges import stratford_region_near_edges
 
 NAME = "bulb_keel"
 SYMMETRY = ("z",)
@@ -597,12 +610,26 @@ def build(params: Params = Params()) -> Case:
     }
     region = deformation.moving_panel_idx
     strat_region = region[mesh.group_idx[region] != mesh.group_names.index("fin")]
+    # G does not converge next to the fin's trailing edge and its two junctions
+    # (static_cases.singular_edges); chords measured at the panel's depth on the fin
+    z_fin = np.clip(mesh.centroids[:, 2], g.fin_tip_z_m, g.fin_root_z_m)
+    loops = [
+        np.vstack([row, row[:1]]) for row in (mesh.nodes[km.fin_node_idx[0]], mesh.nodes[km.fin_node_idx[-1]])
+    ]
+    strat_region, strat_weights = stratford_region_near_edges(
+        strat_region,
+        mesh.centroids,
+        g.fin_chord(z_fin),
+        trailing_edges=[mesh.nodes[km.te_node_idx]],
+        junctions=loops,
+    )
     l_lam = laminar_lengths(km, p)
     stratford = StratfordSettings(
         g_crit=p.g_crit,
         a0=p.a0,
         heaviside=None,
         region_idx=strat_region,
+        panel_weights=strat_weights,
         streamwise_axis=(1.0, 0.0, 0.0),
         laminar=laminar_blend(km, g)
         if p.laminar == "traced"

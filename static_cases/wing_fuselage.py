@@ -51,19 +51,39 @@ Stratford constraint (Eqs. 3.35–3.40): what is ours
   theory.md section 8): the fuselage panels in the corner ahead of the root's leading edge,
   whose streamlines run into the junction's attachment, carry no recovery (measured from the
   nose's minimum they had G = 1.36 at 0°), and the root's upper surface is measured from its own
-  minimum behind the attachment line. Original G_M per streamline: 0.392 at 0°, 0.527 at 8°
-  (with one minimum for the region, ``recovery="region"``: 0.413 / 0.541; that minimum, with
-  both surfaces, sat on the wing's lower-surface leading edge at 0°, a minimum the upper flow
-  never passed: G_M(0°) 0.48 with both surfaces).
-- Where G is largest: at α = 8°, on the fuselage panels in the corner just ahead of the root
-  trailing edge (x ≈ 4.1 m, G ≈ 0.58 per streamline, recovery from the root's suction peak
+  minimum behind the attachment line. Original G_M per streamline (first-order fit, every
+  region panel at full weight, ``laminar="fixed"``): 0.392 at 0°, 0.527 at 8° (with one minimum
+  for the region, ``recovery="region"``: 0.413 / 0.541; that minimum, with both surfaces,
+  sat on the wing's lower-surface leading edge at 0°, a minimum the upper flow never passed:
+  G_M(0°) 0.48 with both surfaces).
+- Mesh convergence (docs/mesh_convergence.md): G on the panels next to the wing's trailing
+  edge and next to the junction grows without bound as the mesh is refined (the trailing-edge
+  stagnation point of potential flow; the least accurate panels of the body along the corner),
+  and G_M followed it: 0.54 → 0.74 → 1.01 at 8° on 1426, 2861 and 5902 panels (first-order
+  fit, one recovery for the region). The region therefore leaves out the panels within 3 % of
+  the local chord of either line and tapers G to full weight at 15 %
+  (``stratford_edges="tapered"``, the default; :mod:`static_cases.singular_edges`; the local
+  chord is the wing's at the panel's span, the root chord on the fuselage). With that G_M
+  converged, measured with one recovery for the region and the fixed L_lam: 0.184 / 0.339
+  (0° / 8°) on the default mesh, 0.181 / 0.340 on the 4× one (−1.7 % / +0.4 %, cubic fit).
+  With the defaults (recovery per streamline, L_lam traced per angle, cubic fit) the original
+  has G_M 0.204 / 0.397 (first-order fit 0.241 / 0.402; ``laminar="fixed"`` 0.183 / 0.336):
+  by this converged criterion it meets G_crit = 0.50 at both angles, and the separation the
+  next bullet describes was carried by the panels beside the trailing edge at the root. With
+  ``stratford_edges="full"`` the dissertation's separated start is back with the first-order
+  fit (0.430 / 0.750 traced); the cubic fit resolves the singular corner more sharply
+  (0.711 / 0.890, separated at 0° too). The cost is not tapered and converges less well:
+  F_w(k = 0) 17.25, 18.89, 21.40 on 1426, 2861 and 5902 panels (+24 %).
+- Before the taper (``stratford_edges="full"``, first-order fit), where G is largest: at
+  α = 8°, on the fuselage panels in the corner just ahead of the root trailing edge (x ≈ 4.1 m,
+  G ≈ 0.58 per streamline, recovery from the root's suction peak
   −3.11 over 1.6 m), where the recoveries of the wing's upper surface and of the fuselage meet;
   the wing's own trailing edge outboard stays at G ≈ 0.50. At 0° the same corner reaches
   G ≈ 0.43 (from its mid-chord minimum −0.57). The original junction separates at 8° and not
   at 0°, the dissertation's starting point.
-- Geometry sensitivity (same mesh and settings, G_M at 0° / 8°): NACA 2412 0.35 / 0.48 and 2415
-  0.44 / 0.50 (too little camber), 4415 0.47 / 0.56, 4418 0.53 / 0.58 and 6412 0.48 / 0.60
-  (thick or highly cambered sections separate at 0° too); fuselage radius 0.45 m 0.44 / 0.60,
+- Geometry sensitivity (same mesh and settings, before the taper, G_M at 0° / 8°): NACA 2412
+  0.35 / 0.48 and 2415 0.44 / 0.50 (too little camber), 4415 0.47 / 0.56, 4418 0.53 / 0.58 and
+  6412 0.48 / 0.60 (thick or highly cambered sections separate at 0° too); fuselage radius 0.45 m 0.44 / 0.60,
   0.65 m 0.40 / 0.50 (a thinner fuselage relative to the chord sharpens the corner). The default
   4412 on R = 0.55 m sits inside the window with margin at both angles; no incidence or other
   change was needed.
@@ -76,10 +96,11 @@ Stratford constraint (Eqs. 3.35–3.40): what is ours
   the wing's stagnation line to the minimum upstream of the fairing's wing border at
   mid-chord, each with that streamline's own Vmax (the recovery per streamline measures
   Cp,min on the same streamline). On the original shape: fuselage 0.47 m (0°) and 1.81 m
-  (8°), wing 0.30 m and 0.026 m; G_M(0°, 8°) = 0.431 / 0.750. ``laminar="fixed"`` keeps one
+  (8°), wing 0.30 m and 0.026 m; G_M(0°, 8°) = 0.431 / 0.750 before the taper (first-order
+  fit; 0.204 / 0.397 with the defaults, bullet above). ``laminar="fixed"`` keeps one
   law for both angles, the earlier defaults 0.12 m and 0.013 m: the 8° integrals with the
   region's Vmax (the wing's suction peak, −3.11, so the fuselage's (V/Vmax)⁵ is about 0.03),
-  G_M = 0.392 / 0.527.
+  G_M = 0.392 / 0.527 before the taper.
 - G_crit = 0.50, a0 = 50, no Heaviside weight: the dissertation's.
 
 The fairing patch: what u and v mean
@@ -161,6 +182,7 @@ from solver.wing import parse_naca4
 from .case import Case, CutLine, DisplayHints
 from .junction_mesh import JunctionGeometry, JunctionMesh, MeshResolution, build_junction_mesh
 from .params import NON_NEGATIVE, POSITIVE, Range, check_params
+from .singular_edges import stratford_region_near_edges
 
 NAME = "wing_fuselage"
 SYMMETRY = ("y",)
@@ -213,6 +235,10 @@ class Params:
     Stratford (Eqs. 3.35–3.40)
         g_crit, a0 : 0.50 and 50
         stratford_surface : "upper" (the fairing panels above the wing, default) or "both"
+        stratford_edges : "tapered" (default: G left out within 3 % of the local chord of the
+            trailing edge and the junction and tapered to full weight at 15 %,
+            :mod:`static_cases.singular_edges`, the mesh-converged constraint) or "full" (every
+            region panel at full weight: the dissertation's set-up, not mesh-converged)
         laminar : "traced" (default: L_lam from streamlines per design angle, laminar_blend)
             or "fixed" (the two lengths below at every angle)
         laminar_length_fuselage_m, laminar_length_wing_m : with laminar = "fixed", L_lam at the
@@ -252,6 +278,7 @@ class Params:
     g_crit: float = 0.5
     a0: float = 50.0
     stratford_surface: Literal["upper", "both"] = "upper"
+    stratford_edges: Literal["tapered", "full"] = "tapered"
     laminar_length_fuselage_m: float = 0.12
     laminar_length_wing_m: float = 0.013
     laminar: Literal["traced", "fixed"] = "traced"
@@ -601,6 +628,17 @@ def build(params: Params = Params()) -> Case:
         stratford_panels = fairing_panels[jm.panel_side[fairing_panels] > 0]
     else:
         stratford_panels = fairing_panels
+    # G does not converge next to the trailing edge and the junction (static_cases.singular_edges)
+    stratford_weights: np.ndarray | None = None
+    if p.stratford_edges == "tapered":
+        local_chords = g.chord(np.maximum(mesh.centroids[:, 1], g.fuselage_radius_m))
+        stratford_panels, stratford_weights = stratford_region_near_edges(
+            stratford_panels,
+            mesh.centroids,
+            local_chords,
+            trailing_edges=[mesh.nodes[jm.te_node_idx]],
+            junctions=[fairing.loop_points_m],
+        )
 
     R = p.fuselage_radius_m
     flow = FlowConditions(alphas_deg=(p.alpha1_deg, p.alpha2_deg), speed_m_s=p.speed_m_s, nu_m2_s=p.nu_m2_s)
@@ -609,6 +647,7 @@ def build(params: Params = Params()) -> Case:
         a0=p.a0,
         heaviside=None,
         region_idx=stratford_panels,
+        panel_weights=stratford_weights,
         laminar=laminar_blend(mesh, g, p)
         if p.laminar == "traced"
         else LaminarLength(
