@@ -290,21 +290,28 @@ def _rings(adj, full_normals, start: scipy.sparse.csr_matrix, n_rings: int):
     return out
 
 
-def _members(row_cols, i, centres, f_centres, tol):
-    """Neighbour list of panel i from candidate full-body panels: not i, not coincident,
-    nearest first, at most MAX_NEIGHBOURS (all ties at the cut-off distance kept)."""
-    cand = np.array([c for c in row_cols if c != i], dtype=np.int64)
-    if cand.size == 0:
-        return cand
-    d = np.sqrt(np.sum((f_centres[cand] - centres[i]) ** 2, axis=1))
-    keep = d > tol
-    cand, d = cand[keep], d[keep]
-    order = np.lexsort((cand, d))
-    cand, d = cand[order], d[order]
-    if len(cand) > MAX_NEIGHBOURS:
-        cut = d[MAX_NEIGHBOURS - 1] * (1.0 + 1e-9) + tol
-        cand = cand[d <= cut]
-    return cand
+def _member_lists(rows: scipy.sparse.csr_matrix, panels: np.ndarray, centres, f_centres, tol) -> list:
+    """Neighbour lists of ``panels`` from their rows of candidate full-body panels: not the
+    panel itself, not coincident, nearest first (ties by index), at most MAX_NEIGHBOURS (all
+    ties at the cut-off distance kept). One sort for all panels, not a loop over them."""
+    sub = rows[panels]
+    counts = np.diff(sub.indptr)
+    row = np.repeat(np.arange(len(panels)), counts)
+    cand = sub.indices.astype(np.int64)
+    own = panels[row]
+    d = np.sqrt(np.sum((f_centres[cand] - centres[own]) ** 2, axis=1))
+    keep = (cand != own) & (d > tol)
+    row, cand, d = row[keep], cand[keep], d[keep]
+    order = np.lexsort((cand, d, row))
+    row, cand, d = row[order], cand[order], d[order]
+    start = np.searchsorted(row, np.arange(len(panels)))
+    size = np.diff(np.append(start, len(row)))
+    # rows with more candidates than MAX_NEIGHBOURS keep those within the cut-off distance
+    long_rows = size > MAX_NEIGHBOURS
+    cut = np.full(len(panels), np.inf)
+    cut[long_rows] = d[start[long_rows] + MAX_NEIGHBOURS - 1] * (1.0 + 1e-9) + tol
+    kept = d <= cut[row]
+    return np.split(cand[kept], np.cumsum(np.bincount(row[kept], minlength=len(panels)))[:-1])
 
 
 def _frames_and_scales(mesh: PanelMesh, positions: np.ndarray, mask: np.ndarray):
@@ -385,31 +392,18 @@ def build_polynomial_stencil(mesh: PanelMesh, symmetry=(), wake=None, degree: in
 
     rings_of = np.full(n, FIT_RINGS)
     stencil_rows = _without(_rings(barred, f_normals, eye, FIT_RINGS), cut_rows)
-    member_lists = [
-        _members(
-            stencil_rows.indices[stencil_rows.indptr[i] : stencil_rows.indptr[i + 1]],
-            i,
-            mesh.centroids,
-            full.centroids,
-            tol,
-        )
-        for i in range(n)
-    ]
+    member_lists = _member_lists(stencil_rows, np.arange(n), mesh.centroids, full.centroids, tol)
     orders, well, plane_damping, k_max = _choose_orders(mesh, full, member_lists, degree)
     for extra in range(FIT_RINGS + 1, MAX_RINGS + 1):
         weak = np.nonzero(orders < degree)[0]
         if weak.size == 0:
             break
         wider = _without(_rings(barred, f_normals, eye, extra), cut_rows)
-        for panel in weak.tolist():
-            member_lists[panel] = _members(
-                wider.indices[wider.indptr[panel] : wider.indptr[panel + 1]],
-                panel,
-                mesh.centroids,
-                full.centroids,
-                tol,
-            )
-            rings_of[panel] = extra
+        for panel, members in zip(
+            weak.tolist(), _member_lists(wider, weak, mesh.centroids, full.centroids, tol)
+        ):
+            member_lists[panel] = members
+        rings_of[weak] = extra
         orders, well, plane_damping, k_max = _choose_orders(mesh, full, member_lists, degree)
     damping = np.where(well[:, None], 0.0, plane_damping)
 

@@ -29,6 +29,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse
 from scipy.spatial import cKDTree
 
 from .mesh import PanelMesh
@@ -170,19 +171,38 @@ def build_surface_rings(
     """
     n = mesh.n_panels
     owner, owner_signs = node_owners(mesh, full, signs)
-    rings = []
-    for i in range(n):
-        panels = np.array(sorted(set(neighbour_panels[i]) | {i}), dtype=np.int64)
-        rings.append(np.unique(full.corner_idx[panels].ravel()))
-    j_max = max(len(r) for r in rings)
+    # ring i: the nodes of panel i and of its neighbours, sorted (one sparse product for all)
+    counts = np.array([len(p) for p in neighbour_panels], dtype=np.int64)
+    rows = np.concatenate([np.repeat(np.arange(n), counts), np.arange(n)])
+    cols = np.concatenate(
+        [
+            np.concatenate(
+                [np.asarray(p, dtype=np.int64) for p in neighbour_panels] + [np.zeros(0, np.int64)]
+            ),
+            np.arange(n),
+        ]
+    )
+    panels = scipy.sparse.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, full.n_panels))
+    corners = full.corner_idx
+    incidence = scipy.sparse.csr_matrix(
+        (np.ones(corners.size), (np.repeat(np.arange(full.n_panels), 4), corners.ravel())),
+        shape=(full.n_panels, full.n_nodes),
+    )
+    ring_nodes = (panels @ incidence).tocsr()
+    ring_nodes.sort_indices()
+    sizes = np.diff(ring_nodes.indptr)
+    j_max = int(sizes.max())
+    row = np.repeat(np.arange(n), sizes)
+    col = np.arange(len(row)) - np.repeat(ring_nodes.indptr[:-1], sizes)
+    r = ring_nodes.indices.astype(np.int64)
     idx = -np.ones((n, j_max), dtype=np.int64)
     sgn = np.ones((n, j_max, 3))
-    scales = np.ones(n)
-    for i, r in enumerate(rings):
-        idx[i, : len(r)] = owner[r]
-        sgn[i, : len(r)] = owner_signs[r]
-        d = full.nodes[r] - mesh.centroids[i]
-        scales[i] = max(float(np.sqrt(np.mean(np.sum(d * d, axis=1)))), 1e-300)
+    idx[row, col] = owner[r]
+    sgn[row, col] = owner_signs[r]
+    d = full.nodes[r] - mesh.centroids[row]
+    d2 = np.zeros((n, j_max))
+    d2[row, col] = np.sum(d * d, axis=1)
+    scales = np.maximum(np.sqrt(np.sum(d2, axis=1) / sizes), 1e-300)
     tangents = mesh.frames[:, 0].copy()
     trial = SurfaceRings(idx, sgn, scales, tangents, np.ones(n, dtype=bool))
     _, _, _, p = _height_system(mesh.nodes, mesh.centroids, mesh.normals, trial)
