@@ -38,8 +38,9 @@ def test_optimisation_at_w_half_lowers_f_meets_stratford_and_stays_symmetric():
     g_crit = problem.stratford.g_crit
     assert g_crit == 0.39
     # with G tapered next to the fin's trailing edge and junctions (static_cases.singular_edges:
-    # the mesh-converged G_M, 0.27 at 4°) the original meets the limit; it had violated it only
-    # through the panels beside the trailing-edge corner, whose G grows with the mesh
+    # the mesh-converged G_M, 0.259 at 4° per streamline, cubic fit) the original meets the
+    # limit; it had violated it only through the panels beside the trailing-edge corner, whose
+    # G grows with the mesh
     assert first.G_M.max() < g_crit - 0.05
     # the optimised shape still meets it at both angles, with a lower cost
     assert np.all(last.G_M <= g_crit + FEASIBILITY_TOL)
