@@ -107,7 +107,8 @@ Conventions of this case
   region and the fixed L_lam: G_M(k = 0) = 0.137 / 0.226 (0° / 4°) on the default mesh and
   0.127 / 0.223 on the 4× one (−7 % / −1.5 %, cubic fit). With the defaults (recovery per
   streamline, L_lam traced per angle, cubic fit) G_M(k = 0) = 0.181 / 0.259 (linear fit
-  0.155 / 0.282; without the panel weights, the region still trimmed at 3 %, 0.346 / 0.422):
+  0.155 / 0.282; without the panel weights, the region still trimmed at 3 %, 0.346 / 0.422),
+  0.213 / 0.275 on the 2× mesh and 0.197 / 0.256 on the 4× one (4°: −1.2 %; 0°: +8.7 %):
   the original meets G_crit = 0.39 at both angles; the junction-corner G that the previous
   bullet describes (and that the optimiser removed) is what grew with the mesh.
 - L_lam: linear in the ring's radial fraction across each fairing, from the fin's length at

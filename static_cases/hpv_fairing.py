@@ -58,8 +58,9 @@ of Cp below the Heaviside threshold a1 gives G ≈ 1.1 at the original shape (0.
 and the taper leaves the design almost no authority there (16 u² (1 − u)² < 0.04), so
 keeping them would make G_M ≤ 0.35 unreachable. The Heaviside weight of the dissertation
 removes the high-pressure region along the edge itself (Cp > a1). With these two the
-constraint is mesh-converged (docs/mesh_convergence.md): G_M(k = 0) = 0.369, 0.367, 0.366 on
-720, 1425 and 2880 panels (cubic fit; −0.8 % from the default to 4× the panels; F +1.8 %).
+constraint is mesh-converged (docs/mesh_convergence.md): G_M(k = 0) = 0.342, 0.340, 0.339 on
+720, 1425 and 2880 panels (cubic fit, recovery per streamline; −0.9 % from the default to 4×
+the panels; F +1.8 %; with one recovery for the region 0.369, 0.367, 0.366).
 
 Each cross-section is an "egg" of two half-ellipses with the common half-width w(ξ), joined
 at the equator z_eq = z_bot + λ (z_top − z_bot) (λ = ``equator_frac``, the widest line of each

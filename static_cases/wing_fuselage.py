@@ -67,7 +67,8 @@ Stratford constraint (Eqs. 3.35–3.40): what is ours
   converged, measured with one recovery for the region and the fixed L_lam: 0.184 / 0.339
   (0° / 8°) on the default mesh, 0.181 / 0.340 on the 4× one (−1.7 % / +0.4 %, cubic fit).
   With the defaults (recovery per streamline, L_lam traced per angle, cubic fit) the original
-  has G_M 0.204 / 0.397 (first-order fit 0.241 / 0.402; ``laminar="fixed"`` 0.183 / 0.336):
+  has G_M 0.204 / 0.397 (first-order fit 0.241 / 0.402; ``laminar="fixed"`` 0.183 / 0.336),
+  0.238 / 0.423 on the 2× mesh and 0.259 / 0.396 on the 4× one (8°: −0.4 %; 0°: +27 %):
   by this converged criterion it meets G_crit = 0.50 at both angles, and the separation the
   next bullet describes was carried by the panels beside the trailing edge at the root. With
   ``stratford_edges="full"`` the dissertation's separated start is back with the first-order
