@@ -43,8 +43,10 @@ inside the surface, so the offsets between them are short by the sagitta. This f
    0.0042 with two). At most ``MAX_NEIGHBOURS`` nearest neighbours are kept (every tie at the
    cut-off too: mirror-invariant), which only trims pole fans. Where the fit is not well
    conditioned the stencil is widened ring by ring up to ``MAX_RINGS``; then the order drops
-   (cubic → quadratic → plane), and where even a plane fails (isolated panels) the gradient is
-   the damped minimum-norm one of the first-order fit.
+   (cubic → quadratic → plane); a panel with no well-conditioned plane even then takes twice
+   ``MAX_NEIGHBOURS`` where that makes it well-conditioned (a fan of many slivers), and where
+   even that fails (isolated panels) the gradient is the damped minimum-norm one of the
+   first-order fit.
 4. **Without amplifying noise.** Where a panel's noise gain √S Σ_k |W_k| (:func:`noise_gains`)
    exceeds ``MAX_NOISE_GAIN`` its order drops by one (repeatedly): one-sided cubic fits at the
    concave corners of graded meshes extrapolate wildly (gain 64 on the keel's hull–fin O-ring
@@ -290,10 +292,12 @@ def _rings(adj, full_normals, start: scipy.sparse.csr_matrix, n_rings: int):
     return out
 
 
-def _member_lists(rows: scipy.sparse.csr_matrix, panels: np.ndarray, centres, f_centres, tol) -> list:
+def _member_lists(
+    rows: scipy.sparse.csr_matrix, panels: np.ndarray, centres, f_centres, tol, cap: int = MAX_NEIGHBOURS
+) -> list:
     """Neighbour lists of ``panels`` from their rows of candidate full-body panels: not the
-    panel itself, not coincident, nearest first (ties by index), at most MAX_NEIGHBOURS (all
-    ties at the cut-off distance kept). One sort for all panels, not a loop over them."""
+    panel itself, not coincident, nearest first (ties by index), at most ``cap`` (all ties at
+    the cut-off distance kept). One sort for all panels, not a loop over them."""
     sub = rows[panels]
     counts = np.diff(sub.indptr)
     row = np.repeat(np.arange(len(panels)), counts)
@@ -306,10 +310,10 @@ def _member_lists(rows: scipy.sparse.csr_matrix, panels: np.ndarray, centres, f_
     row, cand, d = row[order], cand[order], d[order]
     start = np.searchsorted(row, np.arange(len(panels)))
     size = np.diff(np.append(start, len(row)))
-    # rows with more candidates than MAX_NEIGHBOURS keep those within the cut-off distance
-    long_rows = size > MAX_NEIGHBOURS
+    # rows with more candidates than the cap keep those within the cut-off distance
+    long_rows = size > cap
     cut = np.full(len(panels), np.inf)
-    cut[long_rows] = d[start[long_rows] + MAX_NEIGHBOURS - 1] * (1.0 + 1e-9) + tol
+    cut[long_rows] = d[start[long_rows] + cap - 1] * (1.0 + 1e-9) + tol
     kept = d <= cut[row]
     return np.split(cand[kept], np.cumsum(np.bincount(row[kept], minlength=len(panels)))[:-1])
 
@@ -394,6 +398,7 @@ def build_polynomial_stencil(mesh: PanelMesh, symmetry=(), wake=None, degree: in
     stencil_rows = _without(_rings(barred, f_normals, eye, FIT_RINGS), cut_rows)
     member_lists = _member_lists(stencil_rows, np.arange(n), mesh.centroids, full.centroids, tol)
     orders, well, plane_damping, k_max = _choose_orders(mesh, full, member_lists, degree)
+    ill = np.zeros(0, dtype=np.int64)
     for extra in range(FIT_RINGS + 1, MAX_RINGS + 1):
         weak = np.nonzero(orders < degree)[0]
         if weak.size == 0:
@@ -404,6 +409,9 @@ def build_polynomial_stencil(mesh: PanelMesh, symmetry=(), wake=None, degree: in
         ):
             member_lists[panel] = members
         rings_of[weak] = extra
+        orders, well, plane_damping, k_max = _choose_orders(mesh, full, member_lists, degree)
+        ill = np.nonzero(~well)[0]
+    if ill.size and _more_neighbours_where_ill(mesh, full, member_lists, ill, wider, tol, degree):
         orders, well, plane_damping, k_max = _choose_orders(mesh, full, member_lists, degree)
     damping = np.where(well[:, None], 0.0, plane_damping)
 
@@ -442,6 +450,22 @@ def build_polynomial_stencil(mesh: PanelMesh, symmetry=(), wake=None, degree: in
             break
         fit = dataclasses.replace(fit, orders=np.where(loud, fit.orders - 1, fit.orders))
     return Stencil(idx, sgn, rings_of, well, planes, fit=name, polynomial=fit)
+
+
+def _more_neighbours_where_ill(mesh, full, member_lists, ill, rows, tol, degree: int) -> bool:
+    """Twice MAX_NEIGHBOURS nearest neighbours (from ``rows``) for the ill-conditioned panels
+    ``ill``, kept in ``member_lists`` only where they make the fit well-conditioned; True if any
+    was kept. A fan of many slivers (a lat-long pole with 64 of them) can have its nearest
+    MAX_NEIGHBOURS all on one side however many rings are taken (3:2:1 ellipsoid, 4096 panels:
+    max |ΔCp| at the poles 0.109 with them, 0.0085 with this)."""
+    trial = list(member_lists)
+    wider = _member_lists(rows, ill, mesh.centroids, full.centroids, tol, 2 * MAX_NEIGHBOURS)
+    for panel, members in zip(ill.tolist(), wider):
+        trial[panel] = members
+    fixed = ill[_choose_orders(mesh, full, trial, degree)[1][ill]]
+    for panel in fixed.tolist():
+        member_lists[panel] = trial[panel]
+    return bool(fixed.size)
 
 
 def noise_gains(mesh: PanelMesh, stencil: Stencil) -> np.ndarray:

@@ -218,6 +218,22 @@ def test_stencils_are_two_rings_within_60_degrees_and_pole_fans_are_capped():
     assert np.all(stencil.polynomial.orders == 3) and np.all(stencil.levels == 2)
 
 
+def test_a_fan_of_64_slivers_on_a_flattened_pole_gets_a_well_conditioned_fit(caplog):
+    """On the 3:2:1 ellipsoid's lat-long 64² mesh the nearest MAX_NEIGHBOURS of the 48 pole
+    slivers next to the flattened pole reach too little across them even with 4 rings (the
+    damped fit, max |ΔCp| 0.109 there: docs/mesh_convergence.md); with twice as many, kept only
+    where they help, every panel is well-conditioned, and only those panels have more."""
+    mesh = latlong_ellipsoid_mesh(64, 64, (1.5, 1.0, 0.5))
+    with caplog.at_level(logging.WARNING, logger="solver.polynomial_fit"):
+        stencil = build_stencil(mesh, gradient="cubic")
+    assert np.all(stencil.is_well_conditioned)
+    assert "no well-conditioned" not in caplog.text
+    counts = stencil.is_neighbour.sum(axis=1)
+    more = counts > MAX_NEIGHBOURS + 8
+    assert 0 < more.sum() <= 64 and np.all(mesh.is_triangle[more])
+    assert counts.max() <= 2 * MAX_NEIGHBOURS + 8
+
+
 def test_orders_drop_where_the_fit_would_amplify_noise():
     """On the box's edges and corners the stencils are one-sided (the 60° rule keeps them on
     their face); wherever a panel keeps an order above 1, its noise gain is within the limit."""
