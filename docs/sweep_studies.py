@@ -28,16 +28,32 @@ from workbench.service.sweep_store import SweepStore
 
 DOCS = Path(__file__).resolve().parent
 
-#: study -> (title, case, axis option, values): the dissertation's studies (issue 12, item 5)
+#: study -> (title, case, axis option, values, start shapes): the dissertation's studies
+#: (issue 12, item 5). The wing's are run from both of its start shapes, as Section 4.3 does
+#: to find its two families of solutions.
 STUDIES = {
-    "fairing_bias": ("HPV fairing, bias b of F_b [1/m]", "hpv_fairing", "bias", [0.0, -0.1, -0.2]),
-    "wing_weight": ("Wing-fuselage, angle weight w", "wing_fuselage", "weight", [0.0, 0.25, 0.5, 0.75, 1.0]),
-    "keel_weight": ("Bulb keel, angle weight w", "bulb_keel", "weight", [0.0, 0.5, 1.0]),
+    "fairing_bias": (
+        "HPV fairing, bias b of F_b [1/m]",
+        "hpv_fairing",
+        "bias",
+        [0.0, -0.1, -0.2],
+        ["original"],
+    ),
+    "wing_weight": (
+        "Wing-fuselage, angle weight w, from the original and the indented start",
+        "wing_fuselage",
+        "weight",
+        [0.0, 0.25, 0.5, 0.75, 1.0],
+        ["original", "indented"],
+    ),
+    "keel_weight": ("Bulb keel, angle weight w", "bulb_keel", "weight", [0.0, 0.5, 1.0], ["original"]),
 }
 
 
-def done_sweep(store: SweepStore, case: str, axis: str, values: list[float], max_iter: int) -> str | None:
-    """The id of a finished sweep of these axes and iteration limit in the store, if any."""
+def done_sweep(
+    store: SweepStore, case: str, axis: str, values: list[float], starts: list[str], max_iter: int
+) -> str | None:
+    """The id of a finished sweep of these axes, start shapes and iteration limit in the store."""
     for sweep in reversed(store.list_sweeps()):
         spec = sweep.spec
         if (
@@ -45,26 +61,30 @@ def done_sweep(store: SweepStore, case: str, axis: str, values: list[float], max
             and sweep.status == "done"
             and spec.get("design") == {axis: values}
             and not spec.get("params")
+            and spec.get("starts", ["original"]) == starts
             and spec.get("max_iter") == max_iter
         ):
             return sweep.id
     return None
 
 
-def run_study(db: Path, case: str, axis: str, values: list[float], max_iter: int, workers: int) -> str:
+def run_study(
+    db: Path, case: str, axis: str, values: list[float], starts: list[str], max_iter: int, workers: int
+) -> str:
     store = SweepStore(db)
-    found = done_sweep(store, case, axis, values, max_iter)
+    found = done_sweep(store, case, axis, values, starts, max_iter)
     store.close()
     if found is not None:
         print(f"{case}: reusing done sweep {found}")
         return found
     spec = ",".join(f"{v:g}" for v in values)
-    argv = ["sweep", case, f"--{axis}={spec}", "--max-iter", str(max_iter), "--workers", str(workers)]
+    argv = ["sweep", case, f"--{axis}={spec}", "--start", ",".join(starts), "--max-iter", str(max_iter)]
+    argv += ["--workers", str(workers)]
     code = workbench([*argv, "--db", str(db), "--no-drag", "--quiet"])
     if code != 0:
         raise SystemExit(f"workbench sweep {case} exited with {code}")
     store = SweepStore(db)
-    found = done_sweep(store, case, axis, values, max_iter)
+    found = done_sweep(store, case, axis, values, starts, max_iter)
     store.close()
     if found is None:
         raise SystemExit(f"the {case} sweep did not end done; resume it with workbench sweep --resume")
@@ -112,12 +132,12 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         ap.error(f"unknown study {unknown[0]!r}; the studies are {', '.join(STUDIES)}")
     ids = {}
-    for name, (_, case, axis, values) in STUDIES.items():
+    for name, (_, case, axis, values, starts) in STUDIES.items():
         if name in (args.studies or STUDIES):
-            ids[name] = run_study(args.db, case, axis, values, args.max_iter, args.workers)
+            ids[name] = run_study(args.db, case, axis, values, starts, args.max_iter, args.workers)
         else:  # not asked for: reported if it is done already
             store = SweepStore(args.db)
-            found = done_sweep(store, case, axis, values, args.max_iter)
+            found = done_sweep(store, case, axis, values, starts, args.max_iter)
             store.close()
             if found is not None:
                 ids[name] = found

@@ -19,11 +19,13 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from dask_cluster import free_port, loopback_dask_cluster
 
 from solver.optimise import FEASIBILITY_TOL
 from workbench.__main__ import main
+from workbench.design import DesignSettings, build_design_case
 from workbench.service import sweep as sweep_module
 from workbench.service.run_store import RunStore
 from workbench.service.sweep_axes import SweepAxes, check_members, parse_values
@@ -91,6 +93,22 @@ def test_members_checked_against_the_case_before_anything_runs():
     axes = SweepAxes("hpv_fairing", {"alpha1": [0.0, 2.0]})
     with pytest.raises(ValueError, match="symmetry plane"):
         check_members(axes, {})
+
+
+def test_a_start_shape_the_case_names_is_an_axis_without_a_stored_run():
+    """The wing's second start shape (Section 4.3's second family) is a sweep value by name: each
+    member starts from the case's own "indented" control points, the other from the original."""
+    from workbench.service.sweep import plan_members
+
+    axes = SweepAxes("wing_fuselage", {"weight": [0.5]}, {}, ["original", "indented"])
+    planned = plan_members(axes, None)  # no store: neither start is a stored run
+    indented = build_design_case(DesignSettings("wing_fuselage")).extra["start_shapes"]["indented"]
+    assert [m["values"]["start"] for m in planned] == ["original", "indented"]
+    assert planned[0]["k0"] is None
+    np.testing.assert_array_equal(planned[1]["k0"], indented)
+    assert np.all(np.asarray(planned[1]["k0"]) < 0)  # a real indentation, not the original shape
+    with pytest.raises(ValueError, match="not a start shape of wing_fuselage .*original, indented"):
+        plan_members(SweepAxes("wing_fuselage", {"weight": [0.5]}, {}, ["dented"]), None)
 
 
 # --- the store ------------------------------------------------------------------------------

@@ -1,7 +1,7 @@
 """``workbench sweep CASE``: a parameter study on Dask, every member a stored run.
 
     workbench sweep CASE [--bias SPEC] [--weight SPEC] [--alpha1 SPEC] [--alpha2 SPEC]
-                         [--param NAME=SPEC ...] [--start original,RUN_ID,...] [--max-iter N]
+                         [--param NAME=SPEC ...] [--start original,indented,RUN_ID,...] [--max-iter N]
                          [--workers N | --scheduler tcp://HOST:8786] [--db PATH] [--json OUT.json]
                          [--no-drag]
     workbench sweep --resume SWEEP_ID [--workers N | --scheduler ADDRESS] [--db PATH] [--json OUT]
@@ -23,7 +23,13 @@ from pathlib import Path
 from solver.optimise import FEASIBILITY_TOL
 from workbench.design import MAX_ITER_RANGE
 from workbench.service.records import IterateAccepted, RunEvent, RunFinished
-from workbench.service.sweep_axes import DESIGN_AXES, ORIGINAL_START, SweepAxes, parse_values
+from workbench.service.sweep_axes import (
+    DESIGN_AXES,
+    ORIGINAL_START,
+    SweepAxes,
+    case_start_names,
+    parse_values,
+)
 
 #: options whose value may start with a minus sign (``--bias -0.3:0:4``)
 _AXIS_OPTIONS = {f"--{name}" for name in DESIGN_AXES} | {"--param"}
@@ -68,7 +74,8 @@ def add_sweep_parsers(sub, case_names) -> None:
     sweep.add_argument(
         "--start",
         default=ORIGINAL_START,
-        help="start shapes: 'original' and/or stored run ids, comma-separated",
+        help="start shapes, comma-separated: 'original', a start shape the case names "
+        "(wing_fuselage: 'indented') and/or stored run ids",
     )
     sweep.add_argument("--max-iter", type=int, default=300, help="iteration limit of every member")
     sweep.add_argument(
@@ -176,7 +183,8 @@ def cmd_sweep(args) -> int:
     if args.resume is None:
         axes = axes_from_args(args)
         # everything is checked before the store is opened: bad input leaves nothing behind
-        needs_store = any(s != ORIGINAL_START for s in axes.starts)
+        named = case_start_names(axes)
+        needs_store = any(s != ORIGINAL_START and s not in named for s in axes.starts)
         planned = plan_members(axes, SweepStore(args.db) if needs_store else None)
     elif not Path(args.db).is_file():
         raise ValueError(f"no run store {args.db}: give the --db the sweep was run with.")

@@ -25,7 +25,7 @@ from typing import Any
 from workbench.service.records import RunEvent, RunFinished, RunStarted
 from workbench.service.run_manager import record_worker_message
 from workbench.service.sigint_hold import sigint_held
-from workbench.service.sweep_axes import ORIGINAL_START, SweepAxes, check_members
+from workbench.service.sweep_axes import ORIGINAL_START, SweepAxes, case_start_names, check_members
 from workbench.service.sweep_store import ENDED_MEMBER_STATUSES, SweepStore
 from workbench.service.sweep_task import MemberStarted, SweepChannel, run_member
 from workbench.service.worker import WorkerSpec
@@ -118,13 +118,19 @@ def sweep_client(workers: int | None = None, scheduler: str | None = None) -> It
 
 def plan_members(axes: SweepAxes, store: SweepStore | None) -> list[dict[str, Any]]:
     """Every member checked against its case (nothing is stored): see sweep_axes.check_members.
-    ``store`` gives the start shapes of ``--start RUN_ID`` (None: only the original start)."""
+    ``store`` gives the start shapes of ``--start RUN_ID`` (None: only the original start and
+    the start shapes the case names itself)."""
     starts = {}
+    named = case_start_names(axes)
     for start in axes.starts:
-        if start != ORIGINAL_START:
+        if start != ORIGINAL_START and start not in named:
             last = None if store is None else store.iterate(start, None, with_fields=False)
             if last is None:
-                raise ValueError(f"--start {start}: no stored run with that id has an iterate.")
+                own = ", ".join([ORIGINAL_START, *sorted(named)])
+                raise ValueError(
+                    f"--start {start}: not a start shape of {axes.case} (those are: {own}) and no "
+                    "stored run with that id has an iterate."
+                )
             starts[start] = list(last.k)
     return check_members(axes, starts)
 

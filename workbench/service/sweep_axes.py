@@ -21,7 +21,8 @@ from workbench.design import DesignSettings, build_design_case, configured_probl
 
 #: the design axes a sweep can vary besides the case's own parameters, in table order
 DESIGN_AXES = ("bias", "weight", "alpha1", "alpha2")
-#: the start shape of the case itself (the other start values are stored run ids)
+#: the start shape of the case itself; other start values name a start shape the case has
+#: (the wing's "indented") or a stored run whose last iterate is the start
 ORIGINAL_START = "original"
 #: more members than this is surely a typo in a count (a 10 x 10 x 10 study is 1000 runs)
 MAX_MEMBERS = 1000
@@ -126,11 +127,21 @@ def _member_params(axes: SweepAxes, values: dict[str, Any], kinds: dict[str, typ
     return out
 
 
+def case_start_names(axes: SweepAxes) -> set[str]:
+    """The start shapes the case names itself besides the original (empty for most cases)."""
+    if axes.own_case is None and axes.case not in CASE_NAMES:
+        return set()  # check_members says what is wrong with the case
+    case = build_design_case(DesignSettings(axes.case, own_case=axes.own_case))
+    return set(case.extra.get("start_shapes", {}))
+
+
 def check_members(axes: SweepAxes, start_shapes: dict[str, list[float]]) -> list[dict[str, Any]]:
     """Every member with its settings, checked against its case: [{"values", "settings", "k0"}].
 
-    ``start_shapes`` maps each start run id to its control points. ValueError (one line,
-    naming the axis and the allowed range) for the first member the case refuses.
+    ``start_shapes`` maps each start run id to its control points; a start the case names
+    itself (``case.extra["start_shapes"]``, e.g. the wing's "indented") is taken from each
+    member's own case, so it follows a mesh-density axis. ValueError (one line, naming the
+    axis and the allowed range) for the first member the case refuses.
     """
     if axes.own_case is None and axes.case not in CASE_NAMES:
         raise ValueError(f"unknown case {axes.case!r}; the cases are {', '.join(CASE_NAMES)}.")
@@ -161,7 +172,10 @@ def check_members(axes: SweepAxes, start_shapes: dict[str, list[float]]) -> list
         if n_design == 0:
             raise ValueError(f"case {axes.case!r} has no control points to optimise.")
         k0 = None
-        if values["start"] != ORIGINAL_START:
+        own_starts = case.extra.get("start_shapes", {})
+        if values["start"] in own_starts:
+            k0 = [float(v) for v in own_starts[values["start"]]]
+        elif values["start"] != ORIGINAL_START:
             k0 = start_shapes[values["start"]]
             if len(k0) != n_design:
                 raise ValueError(

@@ -52,7 +52,8 @@ class SweepRequest(_Strict):
         [ORIGINAL_START],
         min_length=1,
         max_length=MAX_AXIS_VALUES,
-        description="start shapes: 'original' and/or ids of stored runs (their last iterate)",
+        description="start shapes: 'original', a start shape the case names (wing_fuselage: "
+        "'indented') and/or ids of stored runs (their last iterate)",
     )
     max_iter: int = Field(
         DEFAULT_MAX_ITER, strict=True, ge=MAX_ITER_RANGE[0], le=MAX_ITER_RANGE[1], description="per member"
