@@ -19,11 +19,13 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from dask_cluster import free_port, loopback_dask_cluster
 
 from solver.optimise import FEASIBILITY_TOL
 from workbench.__main__ import main
+from workbench.design import DesignSettings, build_design_case
 from workbench.service import sweep as sweep_module
 from workbench.service.run_store import RunStore
 from workbench.service.sweep_axes import SweepAxes, check_members, parse_values
@@ -93,6 +95,22 @@ def test_members_checked_against_the_case_before_anything_runs():
         check_members(axes, {})
 
 
+def test_a_start_shape_the_case_names_is_an_axis_without_a_stored_run():
+    """The wing's second start shape (Section 4.3's second family) is a sweep value by name: each
+    member starts from the case's own "indented" control points, the other from the original."""
+    from workbench.service.sweep import plan_members
+
+    axes = SweepAxes("wing_fuselage", {"weight": [0.5]}, {}, ["original", "indented"])
+    planned = plan_members(axes, None)  # no store: neither start is a stored run
+    indented = build_design_case(DesignSettings("wing_fuselage")).extra["start_shapes"]["indented"]
+    assert [m["values"]["start"] for m in planned] == ["original", "indented"]
+    assert planned[0]["k0"] is None
+    np.testing.assert_array_equal(planned[1]["k0"], indented)
+    assert np.all(np.asarray(planned[1]["k0"]) < 0)  # a real indentation, not the original shape
+    with pytest.raises(ValueError, match="not a start shape of wing_fuselage .*original, indented"):
+        plan_members(SweepAxes("wing_fuselage", {"weight": [0.5]}, {}, ["dented"]), None)
+
+
 # --- the store ------------------------------------------------------------------------------
 def test_old_database_gains_the_sweep_columns_and_keeps_its_runs(tmp_path):
     db = tmp_path / "old.db"
@@ -128,6 +146,109 @@ def test_a_running_sweep_is_interrupted_when_the_store_is_opened_again(tmp_path)
     again = SweepStore(db)
     assert again.get_sweep(sweep_id).status == "interrupted"
     assert again.get_run(run_id).status == "interrupted"
+
+
+#: a sweep client that stays alive (until its stdin closes) with a sweep going on the store
+LIVE_CLIENT = """
+import sys
+from workbench.service.sweep_store import SweepStore
+store = SweepStore(sys.argv[1])
+sweep_id = store.create_sweep("hpv_fairing", {})
+member = store.create_run({"case": "hpv_fairing"}, 1, status="queued", sweep_id=sweep_id)
+single = store.create_run({"case": "hpv_fairing"}, 1)
+store.set_status(member, "running", "on a worker")
+print(sweep_id, member, single, flush=True)
+sys.stdin.readline()
+"""
+
+
+def test_opening_the_store_leaves_alone_what_a_live_process_is_driving(tmp_path):
+    """docs/sweeps.md: a second process opening the store (``workbench serve`` while a
+    ``workbench sweep`` is going) must not mark the live sweep interrupted; once that sweep's
+    process is gone, the next opening does."""
+    db = tmp_path / "runs.db"
+    client = subprocess.Popen(
+        [sys.executable, "-c", LIVE_CLIENT, str(db)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+    )
+    try:
+        sweep_id, member, single = client.stdout.readline().split()
+        viewer = SweepStore(db)
+        assert viewer.get_sweep(sweep_id).status == "running"
+        assert viewer.get_run(member).status == "running"
+        assert viewer.get_run(single).status == "running"
+        assert viewer.mark_interrupted() == 0
+        viewer.close()
+    finally:
+        client.kill()
+        client.wait(timeout=30)
+    again = SweepStore(db)  # the client died without a word: its rows are orphaned now
+    assert again.get_sweep(sweep_id).status == "interrupted"
+    assert again.get_run(member).status == "interrupted"
+    assert again.get_run(single).status == "interrupted" and "resume" in again.get_run(single).message
+
+
+def test_a_store_open_in_this_process_keeps_its_rows_until_it_is_closed(tmp_path):
+    db = tmp_path / "runs.db"
+    first = SweepStore(db)
+    sweep_id = first.create_sweep("hpv_fairing", {})
+    second = SweepStore(db)  # the CLI opens a second store on the same file, say
+    assert second.get_sweep(sweep_id).status == "running"
+    second.close()
+    first.close()
+    assert SweepStore(db).get_sweep(sweep_id).status == "interrupted"
+
+
+class _RecordingClient:
+    """Stands for a Dask client: records what the summary asks the workers to solve."""
+
+    def __init__(self):
+        self.solved: dict[str, tuple] = {}
+
+    def submit(self, fn, settings, k0, k1, pure, key):
+        self.solved[key.removeprefix("drag-")] = (list(k0), list(k1))
+        return key
+
+    def gather(self, futures):
+        return [{"solved": key} for key in futures]
+
+
+def test_the_summary_reuses_a_members_stored_drag_only_where_it_is_of_the_summarys_shapes(tmp_path):
+    """sweep_drag.member_drags: the worker's stored estimate is of the zero design vector and
+    the final iterate; the summary wants the member's start and its best feasible (else last)
+    iterate. Reused where the two agree, solved again where they do not."""
+    from made_up_records import made_up_iterate
+
+    from workbench.service.sweep_drag import member_drags
+
+    store = SweepStore(tmp_path / "runs.db")
+    sweep_id = store.create_sweep("hpv_fairing", {})
+    zero, moved = [0.0, 0.0], [0.1, 0.0]
+
+    def member(start, iterates, final_iter):
+        run_id = store.create_run({"case": "hpv_fairing"}, 3, sweep_id=sweep_id, axis_values={})
+        for i, (F, violation) in enumerate(iterates):
+            store.add_iterate(
+                run_id, made_up_iterate(i, start if i == 0 else [0.01 * i, 0.0], F=F, max_violation=violation)
+            )
+        if final_iter is not None:
+            store.set_drag(run_id, {"original": [], "final": [], "final_iter": final_iter})
+        return run_id
+
+    best_is_last = member(zero, [(1.0, 0.0), (0.9, 0.0)], final_iter=1)
+    none_feasible = member(zero, [(1.0, 0.3), (0.9, 0.2)], final_iter=1)
+    best_before_last = member(zero, [(1.0, 0.0), (0.8, 0.0), (0.7, 0.5)], final_iter=2)
+    from_a_stored_shape = member(moved, [(1.0, 0.0), (0.9, 0.0)], final_iter=1)
+    stopped = member(zero, [(1.0, 0.0), (0.9, 0.0)], final_iter=None)
+    client = _RecordingClient()
+    drags = member_drags(client, store, sweep_id)
+    assert drags[best_is_last]["final_iter"] == 1 and drags[none_feasible]["final_iter"] == 1
+    assert set(client.solved) == {best_before_last, from_a_stored_shape, stopped}
+    assert client.solved[best_before_last] == (zero, [0.01, 0.0])  # iterate 1, the best feasible
+    assert client.solved[from_a_stored_shape] == (moved, [0.01, 0.0])
+    assert drags[stopped] == {"solved": f"drag-{stopped}"}
+    everything = _RecordingClient()
+    member_drags(everything, store, sweep_id, reuse_stored=False)
+    assert len(everything.solved) == 5
 
 
 # --- sweeps on Dask -----------------------------------------------------------------------------
@@ -281,15 +402,28 @@ def _done_members(db: Path) -> int:
             return 0
 
 
+def _terminal_sigint() -> None:
+    """In the child before exec: SIGINT at its default disposition and unblocked, as in a
+    user's terminal. Ignored dispositions and signal masks are inherited across exec, and in
+    the full suite the child ignored the Ctrl-C (exit 0; alone it passed), so some earlier
+    test leaves SIGINT ignored or blocked in the pytest process (not found yet)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
 @pytest.mark.slow
 def test_ctrl_c_cancels_cleanly_and_resume_finishes_only_what_is_missing(tmp_path, dask_scheduler):
     db = tmp_path / "runs.db"
-    argv = ["sweep", "hpv_fairing", "--bias", "-0.2:0:3", *COARSE, "--max-iter", "3", "--workers", "2"]
+    # five members of 12 iterations on two workers: when the first has finished, a wave or two
+    # is still to run (three members of 3 iterations could all end before the Ctrl-C arrived,
+    # now that the summary reuses the workers' drag instead of solving every member again)
+    argv = ["sweep", "hpv_fairing", "--bias", "-0.2:0:5", *COARSE, "--max-iter", "12", "--workers", "2"]
     proc = subprocess.Popen(
         [Path(sys.executable).parent / "workbench", *argv, "--db", str(db), "--quiet"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=_terminal_sigint,
     )
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline:  # wait for the first member to finish
@@ -298,6 +432,7 @@ def test_ctrl_c_cancels_cleanly_and_resume_finishes_only_what_is_missing(tmp_pat
         time.sleep(0.5)
     workers = _descendants(proc.pid)
     assert workers, "the local cluster has no processes"
+    assert _done_members(db) < 5, "every member ended before the Ctrl-C: the test needs longer members"
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err

@@ -24,7 +24,8 @@ from typing import Any
 
 from workbench.service.records import RunEvent, RunFinished, RunStarted
 from workbench.service.run_manager import record_worker_message
-from workbench.service.sweep_axes import ORIGINAL_START, SweepAxes, check_members
+from workbench.service.sigint_hold import sigint_held
+from workbench.service.sweep_axes import ORIGINAL_START, SweepAxes, case_start_names, check_members
 from workbench.service.sweep_store import ENDED_MEMBER_STATUSES, SweepStore
 from workbench.service.sweep_task import MemberStarted, SweepChannel, run_member
 from workbench.service.worker import WorkerSpec
@@ -117,13 +118,19 @@ def sweep_client(workers: int | None = None, scheduler: str | None = None) -> It
 
 def plan_members(axes: SweepAxes, store: SweepStore | None) -> list[dict[str, Any]]:
     """Every member checked against its case (nothing is stored): see sweep_axes.check_members.
-    ``store`` gives the start shapes of ``--start RUN_ID`` (None: only the original start)."""
+    ``store`` gives the start shapes of ``--start RUN_ID`` (None: only the original start and
+    the start shapes the case names itself)."""
     starts = {}
+    named = case_start_names(axes)
     for start in axes.starts:
-        if start != ORIGINAL_START:
+        if start != ORIGINAL_START and start not in named:
             last = None if store is None else store.iterate(start, None, with_fields=False)
             if last is None:
-                raise ValueError(f"--start {start}: no stored run with that id has an iterate.")
+                own = ", ".join([ORIGINAL_START, *sorted(named)])
+                raise ValueError(
+                    f"--start {start}: not a start shape of {axes.case} (those are: {own}) and no "
+                    "stored run with that id has an iterate."
+                )
             starts[start] = list(last.k)
     return check_members(axes, starts)
 
@@ -212,17 +219,32 @@ class SweepRunner:
                     if member.run_id not in self._ended:
                         self._task_ended_without_result(future, member)
                 if not arrived:
-                    time.sleep(POLL_S)
+                    self._wait_for_an_end([f for f, m in futures.items() if m.run_id not in self._ended])
         except KeyboardInterrupt:
             self._cancel(list(futures), members)
             raise
         n_failed = sum(1 for r in self.store.members(self.sweep_id) if r.status == "failed")
         self.store.set_sweep_status(self.sweep_id, "done", f"{len(members)} member(s) ran, {n_failed} failed")
 
+    @staticmethod
+    def _wait_for_an_end(pending: list[Any]) -> None:
+        """Up to POLL_S, returning as soon as a member's task ends: the last member's end is
+        seen at once, not up to a poll later (its messages are queued before it returns)."""
+        from distributed import wait
+
+        if not pending:
+            time.sleep(POLL_S)
+            return
+        try:
+            wait(pending, timeout=POLL_S, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            pass
+
     def _drain(self) -> int:
         items = self._queue.get(batch=True)
         for run_id, message in items:
-            self._handle(run_id, message)
+            with sigint_held():  # a Ctrl-C lands between two records, never inside one
+                self._handle(run_id, message)
         return len(items)
 
     def _handle(self, run_id: str, message: Any) -> None:

@@ -35,6 +35,10 @@ def _values(what: str):
     return Field(None, min_length=1, max_length=MAX_AXIS_VALUES, description=f"values of {what}")
 
 
+def _workers():
+    return Field(None, strict=True, ge=1, le=64, description="local worker processes (default: the cores)")
+
+
 class SweepRequest(_Strict):
     """A parameter study of a built-in case: every combination of the axes given (an axis
     left out keeps the case's value), each member an ordinary run."""
@@ -48,14 +52,19 @@ class SweepRequest(_Strict):
         [ORIGINAL_START],
         min_length=1,
         max_length=MAX_AXIS_VALUES,
-        description="start shapes: 'original' and/or ids of stored runs (their last iterate)",
+        description="start shapes: 'original', a start shape the case names (wing_fuselage: "
+        "'indented') and/or ids of stored runs (their last iterate)",
     )
     max_iter: int = Field(
         DEFAULT_MAX_ITER, strict=True, ge=MAX_ITER_RANGE[0], le=MAX_ITER_RANGE[1], description="per member"
     )
-    workers: int | None = Field(
-        None, strict=True, ge=1, le=64, description="local worker processes (default: the cores)"
-    )
+    workers: int | None = _workers()
+
+
+class SweepResumeRequest(_Strict):
+    """Optional body of a sweep's resume."""
+
+    workers: int | None = _workers()
 
 
 def axes_from_request(req: SweepRequest) -> SweepAxes:
