@@ -2,7 +2,8 @@
 hull–fin fairing optimised first, then the fin–bulb fairing from that result
 (static_cases/keel_sequence.py); writes docs/keel_sequence.json, which
 docs/dissertation_comparison.py reads for the claim "the fin–bulb fairing is already near
-optimal" (stage 2 gains little after stage 1).
+optimal" (stage 2 gains little after stage 1). Both stages use the dissertation's set-up
+(``workbench.design.dissertation_settings``).
 
     python docs/keel_sequence_study.py [--max-iter N]
 """
@@ -17,7 +18,9 @@ from pathlib import Path
 import numpy as np
 from protocol_comparison import outcome  # docs/ is the script's own directory
 
+from static_cases import bulb_keel
 from static_cases.keel_sequence import optimise_in_sequence
+from workbench.design import dissertation_settings
 
 DOCS = Path(__file__).resolve().parent
 
@@ -31,7 +34,11 @@ def main() -> None:
     parser.add_argument("--max-iter", type=int, default=300, help="iterations per stage")
     args = parser.parse_args()
     t0 = time.perf_counter()
-    seq = optimise_in_sequence(max_iter=args.max_iter)
+    # the dissertation's set-up, as in docs/protocol_comparison.py (whose keel row this follows)
+    settings = dissertation_settings("bulb_keel")
+    seq = optimise_in_sequence(
+        bulb_keel.Params(**settings.case_params), gradient=settings.gradient, max_iter=args.max_iter
+    )
     out = {
         "max_iter_per_stage": args.max_iter,
         "hull_fin": stage(seq.hull_fin),

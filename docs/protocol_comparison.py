@@ -2,7 +2,10 @@
 law for all angles, parameters frozen after the first iterations and SLSQP continuing) and the
 dissertation's (recovery per streamline, L_lam traced per angle, parameters settled with live
 values, then SLSQP again from the original shape with them frozen); writes
-docs/protocol_comparison.json (docs/theory.md section 8).
+docs/protocol_comparison.json (docs/theory.md section 8). Every row uses the dissertation's
+set-up of the flow (``workbench.design.dissertation_settings``: the first-order surface fit and
+the Stratford region at full weight up to the trailing edges and junctions), so that the rows
+differ in the protocol only.
 
     python docs/protocol_comparison.py [CASE ...] [--max-iter N] [--setups old new new-indented]
     python docs/protocol_comparison.py --measure-only     # shape measures of the stored rows
@@ -17,7 +20,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from solver.optimise import optimise
-from workbench.design import DesignSettings, build_design_case, configured_problem
+from workbench.design import DesignSettings, build_design_case, configured_problem, dissertation_settings
 
 DOCS = Path(__file__).resolve().parent
 STRATFORD_CASES = ("hpv_fairing", "wing_fuselage", "bulb_keel")
@@ -49,7 +52,9 @@ def outcome(result) -> dict:
 
 def run(case_name: str, recovery: str, protocol: str, max_iter: int, start: str | None = None) -> dict:
     fixed = recovery == "region" and case_name in TRACED_LAMINAR
-    settings = DesignSettings(case_name, case_params={"laminar": "fixed"} if fixed else {})
+    # the dissertation's set-up (first-order fit, Stratford region at full weight up to the
+    # trailing edges and junctions) for every row: the comparison is of the protocols
+    settings = dissertation_settings(case_name, {"laminar": "fixed"} if fixed else {})
     case = build_design_case(settings)
     problem = configured_problem(case, settings)
     problem = replace(problem, stratford=replace(problem.stratford, recovery=recovery))

@@ -3,7 +3,10 @@ store) and write their summaries to docs/sweeps/ and the tables into docs/sweeps
 
     python docs/sweep_studies.py [--max-iter 300] [--workers 2] [--db sweep_studies.db] [STUDY ...]
 
-STUDY is one of fairing_bias, wing_weight, keel_weight (default: all). Each is one
+STUDY is one of fairing_bias, wing_weight, keel_weight (default: all). They reproduce the
+dissertation's studies in its set-up (``workbench.design.dissertation_settings``: the
+first-order surface fit, the Stratford region at full weight up to the trailing edges and
+junctions). Each is one
 ``workbench sweep`` (so it is resumable and its members are ordinary runs in the store); a
 study whose sweep with the same axes and iteration limit is already done in ``--db`` is not
 run again, so a cut-off session picks up where it stopped. Then the drag estimate of every
@@ -21,6 +24,7 @@ import sys
 from pathlib import Path
 
 from workbench.__main__ import main as workbench
+from workbench.design import DISSERTATION_GRADIENT, dissertation_case_params
 from workbench.service.sweep import sweep_client
 from workbench.service.sweep_drag import member_drags
 from workbench.service.sweep_report import DRAG_NOTE, markdown_table, sweep_report, write_outputs
@@ -56,16 +60,24 @@ def done_sweep(
     """The id of a finished sweep of these axes, start shapes and iteration limit in the store."""
     for sweep in reversed(store.list_sweeps()):
         spec = sweep.spec
+        # a sweep stored before sweeps named a fit ran the dissertation's set-up (no params)
+        set_up = spec.get("gradient") == DISSERTATION_GRADIENT and spec.get("params") == set_up_params(case)
+        legacy = "gradient" not in spec and not spec.get("params")
         if (
             sweep.case == case
             and sweep.status == "done"
             and spec.get("design") == {axis: values}
-            and not spec.get("params")
+            and (set_up or legacy)
             and spec.get("starts", ["original"]) == starts
             and spec.get("max_iter") == max_iter
         ):
             return sweep.id
     return None
+
+
+def set_up_params(case: str) -> dict[str, list[str]]:
+    """The dissertation set-up's case parameters as sweep axes of one value each."""
+    return {name: [value] for name, value in dissertation_case_params(case).items()}
 
 
 def run_study(
@@ -79,7 +91,8 @@ def run_study(
         return found
     spec = ",".join(f"{v:g}" for v in values)
     argv = ["sweep", case, f"--{axis}={spec}", "--start", ",".join(starts), "--max-iter", str(max_iter)]
-    argv += ["--workers", str(workers)]
+    argv += ["--workers", str(workers), "--gradient", DISSERTATION_GRADIENT]
+    argv += [f"--param={name}={values[0]}" for name, values in set_up_params(case).items()]
     code = workbench([*argv, "--db", str(db), "--no-drag", "--quiet"])
     if code != 0:
         raise SystemExit(f"workbench sweep {case} exited with {code}")

@@ -27,6 +27,7 @@ from .stratford import (
     StratfordParameters,
     StratfordResult,
     compute_stratford_parameters,
+    edge_maximum,
     stratford_constraint_and_partials,
 )
 from .surface import Stencil, SurfaceFields, build_stencil, surface_fields
@@ -58,6 +59,10 @@ class Evaluation:
     constraints : every inequality constraint value, feasible when >= 0: G_crit − G_M per
         design angle (with a Stratford constraint), then ``geometric``
     timings_s : dict of stage timings
+    G_edges : (F,) float, per design angle the largest unweighted G_i next to the trailing
+        edges and junctions that the case leaves out of G_M (``StratfordSettings.edge_idx``;
+        nan without such panels, empty without a Stratford constraint): not constrained and
+        not mesh-converged, reported so that a separating corner is not hidden
     """
 
     k: np.ndarray
@@ -72,6 +77,7 @@ class Evaluation:
     geometric: np.ndarray
     constraints: np.ndarray
     timings_s: dict = field(default_factory=dict)
+    G_edges: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def F(self) -> float:
@@ -215,13 +221,14 @@ class Evaluator:
         t1 = time.perf_counter()
         fields = surface_fields(solution, self.stencil)
         cost, densities = self._cost(mesh, fields)
-        strat, params = None, None
+        strat, params, g_edges = None, None, np.zeros(0)
         if p.stratford is not None:
             if stratford_params is None:
                 params = self.current_stratford_parameters(mesh, fields)
             else:
                 params = tuple(stratford_params)
             strat = tuple(self._stratford(mesh, fields, f, params[f]) for f in range(len(self.alphas_deg)))
+            g_edges = np.array([edge_maximum(r, p.stratford) for r in strat])
         rows, h_min = self.constraint_rows
         geometric = rows @ k - h_min
         constraints = geometric
@@ -243,6 +250,7 @@ class Evaluator:
             geometric=geometric,
             constraints=constraints,
             timings_s=timings,
+            G_edges=g_edges,
         )
 
     def refuse_crossing_panels(self, mesh: PanelMesh) -> None:

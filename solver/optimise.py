@@ -102,6 +102,8 @@ class Iterate:
         cost density (|∇Cp| or its biased form) [1/m]
     params_summary : per design angle, the medians and ranges of the Stratford parameters
         the iterate was evaluated with (:meth:`StratfordParameters.summary`); () without one
+    G_edges : (F,) float, the largest G next to trailing edges and junctions that the case
+        leaves out of G_M (:attr:`solver.analysis.Evaluation.G_edges`; empty where unknown)
     """
 
     index: int
@@ -119,6 +121,7 @@ class Iterate:
     G: np.ndarray = field(repr=False)
     density: np.ndarray = field(repr=False)
     params_summary: tuple[dict[str, float], ...] = ()
+    G_edges: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def is_feasible(self) -> bool:
@@ -750,6 +753,7 @@ class _Run:
             F=ev.F,
             F_per_angle=ev.F_per_angle,
             G_M=ev.G_M,
+            G_edges=ev.G_edges,
             constraints=constraints,
             constraint_names=self.names,
             max_violation=float(max(np.max(-constraints, initial=0.0), bound_violation, 0.0)),

@@ -17,8 +17,8 @@ from typing import Literal, get_args
 import numpy as np
 
 from .deformation import Deformation
+from .gradient_fits import DEFAULT_GRADIENT, GRADIENT_FITS
 from .mesh import PanelMesh, normalise_symmetry
-from .surface import DEFAULT_GRADIENT, GRADIENT_FITS
 from .wake import Wake
 
 #: The plane of the design angles: "alpha" (pitch, x–z plane) or "beta" (sideslip, x–y plane).
@@ -131,6 +131,10 @@ class StratfordSettings:
         of the region, e.g. G tapered to zero towards a trailing edge or a junction corner
         where the potential-flow pressure gradient is singular and G does not converge with
         the mesh (the cases' choice and its measurement: docs/mesh_convergence.md)
+    edge_idx : panels next to such singular lines (those the cases leave out of the region or
+        weight down), where G is computed unweighted for the report only: it is not part of
+        G_M and not differentiated, so that a corner the constraint does not see is still
+        shown (``Evaluation.G_edges``). None: no report.
     """
 
     g_crit: float = 0.35
@@ -142,6 +146,7 @@ class StratfordSettings:
     n_free_iterations: int = 3
     recovery: RecoveryMode = "streamline"
     panel_weights: np.ndarray | None = None
+    edge_idx: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

@@ -284,11 +284,12 @@ def compute_stratford_parameters(
         V = np.real(check_panel_field(velocity, "velocity", len(c), 3))
         tracer = BatchTracer(mesh, V, speed=speed, symmetry=symmetry)
     if settings.recovery == "streamline":
-        rec = tracer.upstream_recovery(idx, cp)
-        cp_arr = cp.copy()  # outside the region: C'p = 0 and not downstream, so G = 0
+        traced = evaluated_indices(settings, len(c))  # the region and the reported edge panels
+        rec = tracer.upstream_recovery(traced, cp)
+        cp_arr = cp.copy()  # outside them: C'p = 0 and not downstream, so G = 0
         x_arr = c @ axis
-        cp_arr[idx] = np.minimum(rec.cp_min, _CP_MIN_CEILING)
-        x_arr[idx] -= np.where(rec.runs_into_attachment, -NO_RECOVERY_M, rec.recovery_length)
+        cp_arr[traced] = np.minimum(rec.cp_min, _CP_MIN_CEILING)
+        x_arr[traced] -= np.where(rec.runs_into_attachment, -NO_RECOVERY_M, rec.recovery_length)
         cp_min, x_m = np.minimum(cp_arr, _CP_MIN_CEILING), x_arr
     v_max = speed * np.sqrt(1.0 - np.asarray(cp_min))
     l_lam: float | np.ndarray
@@ -461,12 +462,13 @@ def stratford_constraint_and_partials(
     x = c @ axis
     x_eff = l_lam + (x - x_m)
     downstream = np.real(x) > x_m
-    gate = region_mask(idx, n_panels) & downstream
+    # G is computed on the reported edge panels too, but only the region enters G_M
+    gate = region_mask(evaluated_indices(settings, n_panels), n_panels) & downstream
     # Outside the region or upstream of x_m, feed a value that makes G = 0 (C'p ≤ 0).
     g_raw, dg_dc, dg_dd, _, active = stratford_number_and_partials(
         np.where(gate, cpc, 0.0), dcpc, x_eff, v_max, float(nu)
     )
-    is_recovery = gate & active
+    is_recovery = gate & active & region_mask(idx, n_panels)
 
     h, dh_dcp = _heaviside_weights(cp, settings.heaviside)
     w_panel = _panel_weights(settings, n_panels)
@@ -495,6 +497,23 @@ def stratford_constraint_and_partials(
     dtype = np.result_type(d_cp, d_g, d_V)
     partials = FieldPartials(d_cp.astype(dtype), d_g.astype(dtype), d_V.astype(dtype))
     return StratfordResult(g_m.item(), G, g_raw, is_recovery, g_max, partials)
+
+
+def evaluated_indices(settings: StratfordSettings, n_panels: int) -> np.ndarray:
+    """The panels where G_i is computed: the region and the edge panels reported beside it
+    (``StratfordSettings.edge_idx``), sorted and without repeats."""
+    idx = region_indices(settings.region_idx, n_panels)
+    if settings.edge_idx is None:
+        return idx
+    return np.union1d(idx, region_indices(settings.edge_idx, n_panels))
+
+
+def edge_maximum(result: StratfordResult, settings: StratfordSettings) -> float:
+    """The largest unweighted G_i on the edge panels (nan without ``edge_idx``): a report of
+    what the taper leaves out of G_M, not a constraint."""
+    if settings.edge_idx is None or len(settings.edge_idx) == 0:
+        return float("nan")
+    return float(np.max(np.real(result.g_unweighted)[np.asarray(settings.edge_idx)]))
 
 
 def _heaviside_weights(cp, heaviside: tuple[float, float] | None) -> tuple[np.ndarray, np.ndarray]:

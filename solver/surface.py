@@ -56,6 +56,7 @@ import numpy as np
 import scipy.sparse
 
 from .flow import FlowSolution
+from .gradient_fits import DEFAULT_GRADIENT, GRADIENT_FITS
 from .influence import image_signs
 from .mesh import PanelMesh, check_panel_mesh, normalise_symmetry
 from .streamwise_frame import streamwise_frame
@@ -65,11 +66,6 @@ if TYPE_CHECKING:
 
 logger = logging.getLogger(__name__)
 
-#: the surface-gradient fits: "linear" (Eq. 3.23, first order), and the second-order fits
-#: "quadratic" and "cubic" of :mod:`solver.polynomial_fit` (the polynomial in each panel's
-#: tangent frame; cubic is the default: docs/theory.md section 5 and the module's docstring)
-GRADIENT_FITS = ("linear", "quadratic", "cubic")
-DEFAULT_GRADIENT = "cubic"
 
 #: cos 60°: neighbours whose normal is more than 60° from n_i are on "the other side" of an edge.
 COS_MAX_NORMAL_ANGLE = 0.5

@@ -202,6 +202,11 @@ class Params:
         slider_range_m : the workbench sliders span ±this (at most bound_m)
         bias_per_m, angle_weight : b of Eq. 3.34 and w of Eq. 4.6
         g_crit, a0 : Stratford limit and soft-maximum sharpness
+        stratford_edges : "tapered" (default: G left out within 3 % of the local fin chord of
+            the fin's trailing edge and its two junctions and tapered to full weight at 15 %,
+            :mod:`static_cases.singular_edges`, the mesh-converged constraint; the left-out G
+            is reported) or "full" (every region panel at full weight: the dissertation's
+            set-up, not mesh-converged)
         laminar : "traced" (default: the lengths from streamlines per leeway angle,
             :func:`laminar_blend`) or "fixed" (the three lengths below at every angle)
         laminar_hull_m, laminar_fin_m, laminar_bulb_m : with laminar = "fixed", L_lam at the
@@ -256,6 +261,7 @@ class Params:
     laminar_fin_m: float = 0.3
     laminar_bulb_m: float = 0.5
     laminar: Literal["traced", "fixed"] = "traced"
+    stratford_edges: Literal["tapered", "full"] = "tapered"
 
     RANGES: ClassVar[dict[str, Range]] = {
         "hull_length_m": POSITIVE,
@@ -617,13 +623,16 @@ def build(params: Params = Params()) -> Case:
     loops = [
         np.vstack([row, row[:1]]) for row in (mesh.nodes[km.fin_node_idx[0]], mesh.nodes[km.fin_node_idx[-1]])
     ]
-    strat_region, strat_weights = stratford_region_near_edges(
-        strat_region,
-        mesh.centroids,
-        g.fin_chord(z_fin),
-        trailing_edges=[mesh.nodes[km.te_node_idx]],
-        junctions=loops,
-    )
+    strat_weights: np.ndarray | None = None
+    edge_panels: np.ndarray | None = None
+    if p.stratford_edges == "tapered":
+        strat_region, strat_weights, edge_panels = stratford_region_near_edges(
+            strat_region,
+            mesh.centroids,
+            g.fin_chord(z_fin),
+            trailing_edges=[mesh.nodes[km.te_node_idx]],
+            junctions=loops,
+        )
     l_lam = laminar_lengths(km, p)
     stratford = StratfordSettings(
         g_crit=p.g_crit,
@@ -631,6 +640,7 @@ def build(params: Params = Params()) -> Case:
         heaviside=None,
         region_idx=strat_region,
         panel_weights=strat_weights,
+        edge_idx=edge_panels,
         streamwise_axis=(1.0, 0.0, 0.0),
         laminar=laminar_blend(km, g)
         if p.laminar == "traced"

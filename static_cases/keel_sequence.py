@@ -36,13 +36,21 @@ def rebased(problem: DesignProblem, nodes) -> DesignProblem:
     return replace(problem, mesh=mesh, deformation=Deformation(mesh, problem.deformation.patches))
 
 
-def optimise_in_sequence(params: bulb_keel.Params | None = None, **options) -> SequenceResult:
+def optimise_in_sequence(
+    params: bulb_keel.Params | None = None, gradient: str | None = None, **options
+) -> SequenceResult:
     """Hull–fin fairing first, then the fin–bulb fairing from its result; ``options`` go to
     both :func:`solver.optimise.optimise` calls (``max_iter`` counts per stage). ``params``:
-    the keel's (default :class:`static_cases.bulb_keel.Params`; its ``fairings`` is ignored)."""
+    the keel's (default :class:`static_cases.bulb_keel.Params`; its ``fairings`` is ignored);
+    ``gradient``: the surface-gradient fit (None: the problem's default)."""
     params = params or bulb_keel.Params()
-    first = bulb_keel.build(replace(params, fairings="hull_fin")).problem
+
+    def problem_of(fairings: bulb_keel.FairingChoice):
+        problem = bulb_keel.build(replace(params, fairings=fairings)).problem
+        return problem if gradient is None else replace(problem, gradient=gradient)
+
+    first = problem_of("hull_fin")
     stage1 = optimise(first, **options)
-    second = bulb_keel.build(replace(params, fairings="fin_bulb")).problem
+    second = problem_of("fin_bulb")
     second = rebased(second, first.deformation.deformed_nodes(stage1.k))
     return SequenceResult(stage1, optimise(second, **options), second)

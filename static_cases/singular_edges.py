@@ -14,7 +14,10 @@ So the cases leave out of the Stratford region (G_M and the search for Cp,min) e
 whose centroid lies within 3 % of the local chord of such a line, and taper G smoothly (C¹, a
 smoothstep in the distance) from zero there to full weight at 15 % of the local chord
 (``StratfordSettings.panel_weights``). The weights are fixed on the original mesh, like the
-region itself: the panels near a junction stay near it when the fairing moves. Measured
+region itself: the panels near a junction stay near it when the fairing moves. What the taper
+takes out is still shown: G is computed unweighted on those panels for the report
+(``StratfordSettings.edge_idx``, ``Evaluation.G_edges``), so a design whose corner a
+potential-flow criterion cannot judge says so instead of hiding it. Measured
 (cubic fit, default → 4× the panels): G_M(8°) of the wing–fuselage case 0.339 → 0.340
 (+0.4 %), G_M(4°) of the keel 0.226 → 0.223 (−1.5 %); the taper at the trailing edge is what
 sets the value (0.54 → 0.34 at 8° on the wing–fuselage case), and a narrower one at the
@@ -61,8 +64,10 @@ def stratford_region_near_edges(
     local_chords: np.ndarray,
     trailing_edges=(),
     junctions=(),
-) -> tuple[np.ndarray, np.ndarray]:
-    """The region without the panels next to the lines, and the panel weights of G.
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The region without the panels next to the lines, the panel weights of G, and the
+    region's panels that the taper leaves out or weights down (reported, not constrained:
+    ``StratfordSettings.edge_idx``).
 
     Parameters
     ----------
@@ -75,6 +80,7 @@ def stratford_region_near_edges(
     -------
     region_idx : (r',) int, the panels outside every line's left-out band
     panel_weights : (N,) float in [0, 1], the taper in the distance to the nearest line
+    edge_idx : (e,) int, the panels of ``region_idx`` with a weight below 1
     """
     chords = np.asarray(local_chords, dtype=float)
     if chords.shape != (len(centroids),) or not np.all(chords > 0):
@@ -90,4 +96,4 @@ def stratford_region_near_edges(
     kept = region[~inside[region]]
     if kept.size == 0:
         raise ValueError("every panel of the Stratford region lies next to a trailing edge or junction.")
-    return kept, weights
+    return kept, weights, region[weights[region] < 1.0]

@@ -631,9 +631,10 @@ def build(params: Params = Params()) -> Case:
         stratford_panels = fairing_panels
     # G does not converge next to the trailing edge and the junction (static_cases.singular_edges)
     stratford_weights: np.ndarray | None = None
+    edge_panels: np.ndarray | None = None
     if p.stratford_edges == "tapered":
         local_chords = g.chord(np.maximum(mesh.centroids[:, 1], g.fuselage_radius_m))
-        stratford_panels, stratford_weights = stratford_region_near_edges(
+        stratford_panels, stratford_weights, edge_panels = stratford_region_near_edges(
             stratford_panels,
             mesh.centroids,
             local_chords,
@@ -649,6 +650,7 @@ def build(params: Params = Params()) -> Case:
         heaviside=None,
         region_idx=stratford_panels,
         panel_weights=stratford_weights,
+        edge_idx=edge_panels,
         laminar=laminar_blend(mesh, g, p)
         if p.laminar == "traced"
         else LaminarLength(

@@ -22,6 +22,7 @@ import argparse
 import dataclasses
 import json
 import logging
+import math
 import signal
 import sys
 import threading
@@ -38,6 +39,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from solver.gradient_fits import DEFAULT_GRADIENT, GRADIENT_FITS
     from static_cases import CASE_NAMES, DEFAULT_CASE
 
     # The whole first paragraph of the module docstring (one line of it stopped mid-sentence).
@@ -122,6 +124,20 @@ def build_parser() -> argparse.ArgumentParser:
         "stored runs of the case (comma-separated ids; the dissertation's averaged constants)",
     )
     opt.add_argument("--db", default="runs.db", help="run store that --freeze-from reads")
+    opt.add_argument(
+        "--gradient",
+        choices=GRADIENT_FITS,
+        default=DEFAULT_GRADIENT,
+        help="surface-gradient fit of V, Cp, ∇Cp: cubic (default), quadratic or the first-order "
+        "linear of the dissertation (with --param stratford_edges=full: the dissertation's set-up)",
+    )
+    opt.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a parameter of a built-in case (e.g. stratford_edges=full, n_girth=12); repeatable",
+    )
     opt.add_argument("--json", type=Path, default=None, help="write the run as JSON")
     opt.add_argument(
         "--export", type=Path, default=None, help="write the optimised full body (.stl, .obj or .vtu)"
@@ -168,6 +184,12 @@ class ProgressBar:
             sys.stderr.write("\n")
 
 
+def edge_values(g_edges) -> list[float] | None:
+    """The per-angle G next to singular lines as a list, None where the case has none."""
+    values = [float(v) for v in g_edges]
+    return values if values and all(math.isfinite(v) for v in values) else None
+
+
 def cmd_optimise(args) -> int:
     from solver.optimise import optimise
     from solver.output_paths import check_writable, write_all
@@ -183,21 +205,7 @@ def cmd_optimise(args) -> int:
             check_writable(out, option)  # before a minute of optimising, not after it
     if not 1 <= args.max_iter <= 1000:
         raise ValueError(f"--max-iter must lie in [1, 1000]; got {args.max_iter}.")
-    base_settings = settings_of_case_argument(args.case)
-    alphas = None
-    if args.alpha1 is not None or args.alpha2 is not None:
-        case0 = build_design_case(base_settings)
-        base = list(case0.problem.flow.alphas_deg)
-        if args.alpha1 is not None:
-            base[0] = args.alpha1
-        if args.alpha2 is not None:
-            if len(base) < 2:
-                raise ValueError(f"case {args.case!r} has one design angle: --alpha2 does not apply.")
-            base[1] = args.alpha2
-        alphas = tuple(base)
-    settings = dataclasses.replace(
-        base_settings, bias_per_m=args.bias, angle_weight=args.weight, alphas_deg=alphas
-    )
+    settings = optimise_settings(args)
     case = build_design_case(settings)
     problem = configured_problem(case, settings)
     if problem.deformation.n_design == 0:
@@ -259,6 +267,9 @@ def cmd_optimise(args) -> int:
             "G_M_live": float(result.G_M_live.max()) if len(result.G_M_live) else None,
             "G_M_per_angle": last.G_M.tolist(),
             "G_M_live_per_angle": result.G_M_live.tolist(),
+            # unconstrained report next to trailing edges and junctions (None: no such panels)
+            "G_edges0_per_angle": edge_values(first.G_edges),
+            "G_edges_per_angle": edge_values(last.G_edges),
             "protocol": result.protocol,
             "frozen_from": frozen_from,
             "start": args.start,
@@ -286,6 +297,14 @@ def cmd_optimise(args) -> int:
     )
     if len(last.G_M) and len(result.G_M_live):  # no own-parameter G_M after a stop or failure
         print(f"{final_g_m_text(last.G_M, result.G_M_live)} ({result.protocol} protocol)")
+    edges0, edges = edge_values(first.G_edges), edge_values(last.G_edges)
+    if edges0 is not None and edges is not None:
+        g_crit = problem.stratford.g_crit if problem.stratford is not None else float("inf")
+        warn = "; above G_crit: a separation risk this criterion cannot judge" if max(edges) > g_crit else ""
+        print(
+            "next to trailing edges and junctions (left out of G_M, not mesh-converged): max G "
+            f"{'/'.join(f'{v:.3f}' for v in edges0)} -> {'/'.join(f'{v:.3f}' for v in edges)}{warn}"
+        )
     report["drag"] = drag_before_after(case, problem, first.k, last.k)
     for line in drag_lines(report["drag"]):
         print(line)
@@ -323,6 +342,55 @@ def frozen_parameters(args, case, problem) -> tuple[list[str] | None, tuple | No
 
 def is_case_file(argument: str) -> bool:
     return Path(argument).suffix.lower() in (".toml", ".json")
+
+
+def optimise_settings(args):
+    """The DesignSettings of ``workbench optimise``: the case (or case file), its --param
+    values, bias, weight, design angles and the surface-gradient fit."""
+    from workbench.design import build_design_case
+
+    base_settings = settings_of_case_argument(args.case)
+    if args.param:
+        if base_settings.own_case is not None:
+            raise ValueError("--param sets a built-in case's parameters; a case file sets its own.")
+        base_settings = dataclasses.replace(base_settings, case_params=case_param_values(args.param))
+    alphas = None
+    if args.alpha1 is not None or args.alpha2 is not None:
+        base = list(build_design_case(base_settings).problem.flow.alphas_deg)
+        if args.alpha1 is not None:
+            base[0] = args.alpha1
+        if args.alpha2 is not None:
+            if len(base) < 2:
+                raise ValueError(f"case {args.case!r} has one design angle: --alpha2 does not apply.")
+            base[1] = args.alpha2
+        alphas = tuple(base)
+    return dataclasses.replace(
+        base_settings,
+        bias_per_m=args.bias,
+        angle_weight=args.weight,
+        alphas_deg=alphas,
+        gradient=args.gradient,
+    )
+
+
+def case_param_values(items: list[str]) -> dict:
+    """``NAME=VALUE`` items as a dict of case parameters: numbers where they read as numbers,
+    names otherwise (the case checks names, ranges and choices when it is built)."""
+    out: dict = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or not name.strip() or not text.strip():
+            raise ValueError(f"--param {item!r}: write NAME=VALUE, e.g. --param stratford_edges=full.")
+        text = text.strip()
+        try:
+            value: object = int(text)
+        except ValueError:
+            try:
+                value = float(text)
+            except ValueError:
+                value = text
+        out[name.strip()] = value
+    return out
 
 
 def settings_of_case_argument(argument: str):

@@ -16,8 +16,9 @@ from functools import lru_cache
 
 import numpy as np
 
+from solver.gradient_fits import DEFAULT_GRADIENT, GRADIENT_FITS
 from solver.problem import DesignProblem
-from static_cases import CASE_NAMES, Case, build_case, params_to_dict
+from static_cases import CASE_NAMES, Case, build_case, case_module, params_to_dict
 from static_cases.case_file import CaseSpec, spec_from_dict, spec_to_dict
 from static_cases.own_body import build_own_case
 
@@ -37,6 +38,9 @@ class DesignSettings:
     bias_per_m : b of F_b; None keeps the case's value
     angle_weight : w of F_w; None keeps the case's value
     alphas_deg : design angles (α1, α2) (leeway for the keel); None keeps the case's
+    gradient : the surface-gradient fit of V, Cp and ∇Cp ("cubic", the default, "quadratic"
+        or the first-order "linear" of the dissertation; docs/theory.md section 5). Stored with
+        every run, so a run resumes and redraws with the fit it was made with.
     """
 
     case: str
@@ -45,8 +49,11 @@ class DesignSettings:
     angle_weight: float | None = None
     alphas_deg: tuple[float, ...] | None = None
     own_case: dict | None = None
+    gradient: str = DEFAULT_GRADIENT
 
     def __post_init__(self) -> None:
+        if self.gradient not in GRADIENT_FITS:
+            raise ValueError(f"gradient must be one of {', '.join(GRADIENT_FITS)}; got {self.gradient!r}.")
         if self.own_case is not None:
             name = spec_from_dict(self.own_case).name  # refuses a wrong case file, naming the field
             object.__setattr__(self, "case", name)
@@ -66,20 +73,53 @@ class DesignSettings:
             "bias": self.bias_per_m,
             "weight": self.angle_weight,
             "alphas_deg": None if self.alphas_deg is None else list(self.alphas_deg),
+            "gradient": self.gradient,
             **({} if self.own_case is None else {"own_case": self.own_case}),
         }
 
     @classmethod
     def from_dict(cls, d: dict) -> DesignSettings:
+        """The settings of a record; one written before the record had a ``gradient`` was made
+        with the first-order fit and every Stratford panel at full weight, and is read so."""
         alphas = d.get("alphas_deg")
+        case_params = dict(d.get("case_params") or {})
+        gradient = d.get("gradient")
+        if gradient is None:
+            gradient = DISSERTATION_GRADIENT
+            if d.get("own_case") is None:
+                case_params = {**dissertation_case_params(d["case"]), **case_params}
         return cls(
             case=d["case"],
-            case_params=dict(d.get("case_params") or {}),
+            case_params=case_params,
             bias_per_m=d.get("bias"),
             angle_weight=d.get("weight"),
             alphas_deg=None if alphas is None else tuple(alphas),
             own_case=d.get("own_case"),
+            gradient=gradient,
         )
+
+
+#: the dissertation's surface-gradient fit (first order, Eq. 3.23); also that of every record
+#: written before the settings named a fit (there was no other then)
+DISSERTATION_GRADIENT = "linear"
+
+
+def dissertation_case_params(case_name: str) -> dict:
+    """The case parameters of the dissertation's set-up: every Stratford panel at full weight
+    (``stratford_edges="full"``) where the case tapers G next to trailing edges and junctions."""
+    if case_name not in CASE_NAMES:
+        return {}
+    fields = getattr(case_module(case_name).Params, "__dataclass_fields__", {})
+    return {"stratford_edges": "full"} if "stratford_edges" in fields else {}
+
+
+def dissertation_settings(case_name: str, case_params: dict | None = None, **settings) -> DesignSettings:
+    """A built-in case set up as the dissertation computed it: the first-order fit and the
+    Stratford region at full weight up to the trailing edges and junctions. The defaults are
+    the second-order fit with those edges tapered (mesh-converged; docs/mesh_convergence.md);
+    this set-up is the one in which the original wing root separates at 8° as in its CFD."""
+    params = {**dissertation_case_params(case_name), **(case_params or {})}
+    return DesignSettings(case_name, params, gradient=DISSERTATION_GRADIENT, **settings)
 
 
 def _check_range(name, value, bounds) -> None:
@@ -111,7 +151,7 @@ def configured_problem(case: Case, settings: DesignSettings) -> DesignProblem:
         flow = dataclasses.replace(flow, alphas_deg=alphas)
     if len(flow.alphas_deg) < 2 and cost.angle_weight not in (0, 0.0):
         raise ValueError(f"case {case.name!r} has one design angle: the weight must be 0.")
-    return dataclasses.replace(p, cost=cost, flow=flow)
+    return dataclasses.replace(p, cost=cost, flow=flow, gradient=settings.gradient)
 
 
 def _angles_locked(problem: DesignProblem) -> bool:

@@ -433,11 +433,13 @@ class DesignSession:
         return state
 
     def _evaluator(self, settings: DesignSettings) -> Evaluator:
-        key = (settings.bias_per_m, settings.angle_weight, settings.alphas_deg)
+        key = (settings.bias_per_m, settings.angle_weight, settings.alphas_deg, settings.gradient)
         ev = self._evaluators.get(key)
         if ev is None:
             problem = configured_problem(self._case, settings)
             base = self._evaluators.get("base")
+            if base is not None and base.stencil.fit != problem.gradient:
+                base = None  # a stencil is shared only between evaluators of the same fit
             # L_lam of the original shape, shared by every evaluator of this case (see
             # _OriginalLaminarEvaluator); cleared with the evaluators on a case change.
             cache = self._evaluators.setdefault("laminar", {})
@@ -446,8 +448,7 @@ class DesignSession:
             else:
                 ev = Evaluator(problem, None if base is None else base.stencil)
             ev.use_incremental_solves()  # a slider moves one patch: reuse the last matrices
-            if base is None:
-                self._evaluators["base"] = ev
+            self._evaluators.setdefault("base", ev)
             self._evaluators[key] = ev
         return ev
 

@@ -20,6 +20,7 @@ import sys
 import time
 from pathlib import Path
 
+from solver.gradient_fits import DEFAULT_GRADIENT, GRADIENT_FITS
 from solver.optimise import FEASIBILITY_TOL
 from workbench.design import MAX_ITER_RANGE
 from workbench.service.records import IterateAccepted, RunEvent, RunFinished
@@ -28,6 +29,7 @@ from workbench.service.sweep_axes import (
     ORIGINAL_START,
     SweepAxes,
     case_start_names,
+    parse_names,
     parse_values,
 )
 
@@ -77,6 +79,13 @@ def add_sweep_parsers(sub, case_names) -> None:
         help="start shapes, comma-separated: 'original', a start shape the case names "
         "(wing_fuselage: 'indented') and/or stored run ids",
     )
+    sweep.add_argument(
+        "--gradient",
+        choices=GRADIENT_FITS,
+        default=DEFAULT_GRADIENT,
+        help="surface-gradient fit of every member: cubic (default), quadratic or the first-order "
+        "linear of the dissertation",
+    )
     sweep.add_argument("--max-iter", type=int, default=300, help="iteration limit of every member")
     sweep.add_argument(
         "--workers", type=int, default=None, help="local worker processes (default: the cores)"
@@ -99,12 +108,18 @@ def axes_from_args(args) -> SweepAxes:
     if args.case is None:
         raise ValueError("name the case to sweep (workbench sweep CASE ...) or give --resume SWEEP_ID.")
     design = {name: parse_values(name, getattr(args, name)) for name in DESIGN_AXES if getattr(args, name)}
-    params = {}
+    params: dict[str, list] = {}
     for item in args.param:
         name, sep, spec = item.partition("=")
         if not sep or not name.strip():
             raise ValueError(f"--param {item!r}: write NAME=SPEC, e.g. --param n_streamwise=24:40:3.")
-        params[name.strip()] = parse_values(f"param {name.strip()}", spec)
+        label = f"param {name.strip()}"
+        try:
+            params[name.strip()] = parse_values(label, spec)
+        except ValueError:
+            if not spec.strip()[:1].isalpha():
+                raise  # a malformed number or range, said as such
+            params[name.strip()] = parse_names(label, spec)  # a choice: stratford_edges=full
     starts = [s.strip() for s in args.start.split(",") if s.strip()]
     if not starts or len(set(starts)) != len(starts):
         raise ValueError(f"--start {args.start!r}: give distinct names ('original' or stored run ids).")
@@ -112,8 +127,8 @@ def axes_from_args(args) -> SweepAxes:
         from static_cases.case_file import load_case_spec, spec_to_dict
 
         spec = load_case_spec(args.case)
-        return SweepAxes(spec.name, design, params, starts, spec_to_dict(spec))
-    return SweepAxes(args.case, design, params, starts)
+        return SweepAxes(spec.name, design, params, starts, spec_to_dict(spec), args.gradient)
+    return SweepAxes(args.case, design, params, starts, gradient=args.gradient)
 
 
 class SweepProgress:

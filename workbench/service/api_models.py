@@ -11,10 +11,11 @@ error instead of a silently ignored default.
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 
+from solver.gradient_fits import DEFAULT_GRADIENT, GRADIENT_FITS
 from workbench.design import ANGLE_RANGE_DEG, BIAS_RANGE_PER_M, MAX_ITER_RANGE
 from workbench.service.records import RunStatus, RunSummary
 
@@ -51,6 +52,10 @@ FIELD_RANGES = {
 
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
+
+
+#: the fits of solver.gradient_fits, as the API's enum
+GradientFit = Literal[GRADIENT_FITS]  # type: ignore[valid-type]
 
 
 class RunRequest(_Strict):
@@ -103,6 +108,11 @@ class RunRequest(_Strict):
         None,
         max_length=MAX_K0_LENGTH,
         description="start point: one value per control point [m] (default: the original shape, all zeros)",
+    )
+    gradient: GradientFit = Field(
+        DEFAULT_GRADIENT,
+        description="surface-gradient fit of V, Cp and ∇Cp: cubic (default), quadratic or the "
+        "first-order linear of the dissertation",
     )
 
 

@@ -53,7 +53,9 @@ def _checked_settings(req: RunRequest, case: Case, own_case: dict | None) -> Des
     if req.k0 is not None:
         _check_start_point(req.k0, case)
     try:
-        return DesignSettings(case.name, {}, req.bias, req.weight, alphas, own_case=own_case)
+        return DesignSettings(
+            case.name, {}, req.bias, req.weight, alphas, own_case=own_case, gradient=req.gradient
+        )
     except ValueError as exc:
         raise unprocessable("body", str(exc)) from None
 

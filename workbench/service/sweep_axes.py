@@ -11,13 +11,15 @@ from __future__ import annotations
 
 import itertools
 import math
+import re
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from solver.gradient_fits import DEFAULT_GRADIENT
 from static_cases import CASE_NAMES
-from workbench.design import DesignSettings, build_design_case, configured_problem
+from workbench.design import DISSERTATION_GRADIENT, DesignSettings, build_design_case, configured_problem
 
 #: the design axes a sweep can vary besides the case's own parameters, in table order
 DESIGN_AXES = ("bias", "weight", "alpha1", "alpha2")
@@ -26,6 +28,20 @@ DESIGN_AXES = ("bias", "weight", "alpha1", "alpha2")
 ORIGINAL_START = "original"
 #: more members than this is surely a typo in a count (a 10 x 10 x 10 study is 1000 runs)
 MAX_MEMBERS = 1000
+
+
+def parse_names(name: str, text: str) -> list[str]:
+    """``a,b`` as a list of names (the values of a case parameter that is a choice, such as
+    ``stratford_edges=tapered,full``); ValueError saying what is wrong."""
+    names = [v.strip() for v in text.split(",")]
+    if not all(re.fullmatch(r"[A-Za-z_][A-Za-z0-9_-]*", v) for v in names):
+        raise ValueError(
+            f"--{name} {text!r}: give a value, a list v1,v2,... or a range start:stop:count, "
+            "or the names of a choice (a,b)."
+        )
+    if len(set(names)) != len(names):
+        raise ValueError(f"--{name} {text!r} repeats a value: each member would be run twice.")
+    return names
 
 
 def parse_values(name: str, text: str) -> list[float]:
@@ -63,10 +79,12 @@ class SweepAxes:
 
     case: str
     design: dict[str, list[float]] = field(default_factory=dict)
-    params: dict[str, list[float]] = field(default_factory=dict)
+    params: dict[str, list[Any]] = field(default_factory=dict)
     starts: list[str] = field(default_factory=lambda: [ORIGINAL_START])
     #: the case file of an own body (``spec_to_dict``); ``case`` is then its name
     own_case: dict | None = None
+    #: the surface-gradient fit of every member (DesignSettings.gradient)
+    gradient: str = DEFAULT_GRADIENT
 
     def names(self) -> list[str]:
         return [*self.design, *self.params, "start"]
@@ -84,21 +102,35 @@ class SweepAxes:
 
     def to_json(self) -> dict[str, Any]:
         own = {} if self.own_case is None else {"own_case": self.own_case}
-        return {"case": self.case, "design": self.design, "params": self.params, "starts": self.starts, **own}
+        return {
+            "case": self.case,
+            "design": self.design,
+            "params": self.params,
+            "starts": self.starts,
+            "gradient": self.gradient,
+            **own,
+        }
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> SweepAxes:
+        """The axes of a stored sweep (one stored before sweeps named a fit ran the first-order
+        one: DesignSettings.from_dict reads its members so)."""
         return cls(
             data["case"],
             dict(data["design"]),
             dict(data["params"]),
             list(data["starts"]),
             data.get("own_case"),
+            data.get("gradient", DISSERTATION_GRADIENT),
         )
 
 
 def member_settings(
-    case: str, values: dict[str, Any], params: dict[str, Any], own_case: dict | None = None
+    case: str,
+    values: dict[str, Any],
+    params: dict[str, Any],
+    own_case: dict | None = None,
+    gradient: str = DEFAULT_GRADIENT,
 ) -> DesignSettings:
     """The design settings of one member (its case parameters are the varied ones)."""
     alphas = None
@@ -112,13 +144,18 @@ def member_settings(
                     raise ValueError(f"case {case!r} has one design angle: --alpha2 does not apply.")
                 base[i] = float(values[name])
         alphas = tuple(base)
-    return DesignSettings(case, params, values.get("bias"), values.get("weight"), alphas, own_case=own_case)
+    return DesignSettings(
+        case, params, values.get("bias"), values.get("weight"), alphas, own_case=own_case, gradient=gradient
+    )
 
 
 def _member_params(axes: SweepAxes, values: dict[str, Any], kinds: dict[str, type]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for name in axes.params:
         value = values[name]
+        if (kinds[name] is str) != isinstance(value, str):
+            wanted = "one of its names" if kinds[name] is str else "numbers"
+            raise ValueError(f"--param {name} takes {wanted}; got {value!r}.")
         if kinds[name] is int:
             if value != int(value):
                 raise ValueError(f"--param {name} takes whole numbers; got {value:g}.")
@@ -154,7 +191,8 @@ def check_members(axes: SweepAxes, start_shapes: dict[str, list[float]]) -> list
         if name not in fields:
             known = ", ".join(n for n in fields if not n.isupper())
             raise ValueError(f"case {axes.case!r} has no parameter {name!r}; it has {known}.")
-        kinds[name] = int if isinstance(getattr(default.params, name), int) else float
+        value = getattr(default.params, name)
+        kinds[name] = int if isinstance(value, int) else str if isinstance(value, str) else float
     members = list(axes.members())
     if len(members) > MAX_MEMBERS:
         raise ValueError(f"the sweep has {len(members)} members, more than {MAX_MEMBERS}: use fewer values.")
@@ -162,7 +200,7 @@ def check_members(axes: SweepAxes, start_shapes: dict[str, list[float]]) -> list
     built: dict[str, Any] = {}
     for values in members:
         params = _member_params(axes, values, kinds)
-        settings = member_settings(axes.case, values, params, axes.own_case)
+        settings = member_settings(axes.case, values, params, axes.own_case, axes.gradient)
         key = repr(sorted(params.items()))
         if key not in built:
             built[key] = build_design_case(settings)  # the case checks its parameter ranges

@@ -12,8 +12,9 @@ from typing import Annotated
 
 from pydantic import Field
 
+from solver.gradient_fits import DEFAULT_GRADIENT
 from workbench.design import ANGLE_RANGE_DEG, BIAS_RANGE_PER_M, MAX_ITER_RANGE
-from workbench.service.api_models import DEFAULT_MAX_ITER, RunRequest, _Strict
+from workbench.service.api_models import DEFAULT_MAX_ITER, GradientFit, RunRequest, _Strict
 from workbench.service.run_requests import settings_from_request
 from workbench.service.sweep_axes import ORIGINAL_START, SweepAxes
 
@@ -55,6 +56,9 @@ class SweepRequest(_Strict):
         description="start shapes: 'original', a start shape the case names (wing_fuselage: "
         "'indented') and/or ids of stored runs (their last iterate)",
     )
+    gradient: GradientFit = Field(
+        DEFAULT_GRADIENT, description="surface-gradient fit of every member (as for a run)"
+    )
     max_iter: int = Field(
         DEFAULT_MAX_ITER, strict=True, ge=MAX_ITER_RANGE[0], le=MAX_ITER_RANGE[1], description="per member"
     )
@@ -84,4 +88,4 @@ def axes_from_request(req: SweepRequest) -> SweepAxes:
         design[axis] = list(values)
     if req.bias is None and req.weight is None and req.alpha1_deg is None and req.alpha2_deg is None:
         settings_from_request(RunRequest.model_validate({"case": req.case}))  # the case itself
-    return SweepAxes(req.case, design, {}, list(req.starts))
+    return SweepAxes(req.case, design, {}, list(req.starts), gradient=req.gradient)

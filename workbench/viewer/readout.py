@@ -43,7 +43,27 @@ def stratford_line(state, g_crit: float | None) -> str:
         peak = float(np.nanmax(g_panels[i], initial=0.0)) if i < len(g_panels) else float("nan")
         parts.append(f"soft max G\\_M {_fmt(g, 4)}{met}{at} (max G on a panel {_fmt(peak, 3)})")
     crit = "" if g_crit is None else f"G\\_crit {_fmt(g_crit, 3)} bounds G\\_M · "
-    return crit + " · ".join(parts) + "  \n" + stratford_parameters_label(state)
+    text = crit + " · ".join(parts) + "  \n" + stratford_parameters_label(state)
+    edges = edge_line(state, g_crit)
+    return text + ("  \n" + edges if edges else "")
+
+
+def edge_line(state, g_crit: float | None) -> str:
+    """The largest G next to the trailing edges and junctions, which the case leaves out of
+    G_M because potential flow cannot resolve it there (static_cases.singular_edges): shown
+    so that the corner is not hidden; empty where the case has no such panels or the state
+    has no evaluation (a stored run's iterate)."""
+    ev = getattr(state, "evaluation", None)
+    g_edges = np.asarray(getattr(ev, "G_edges", ()), dtype=float)
+    if not len(g_edges) or not np.all(np.isfinite(g_edges)):
+        return ""
+    values = " / ".join(_fmt(g, 3) for g in g_edges)
+    above = g_crit is not None and bool(np.any(g_edges > g_crit))
+    verdict = " ⚠ above G\\_crit: a separation risk this criterion cannot judge" if above else ""
+    return (
+        f"next to trailing edges and junctions (left out of G\\_M, not mesh-converged): max G {values}"
+        + verdict
+    )
 
 
 def state_markdown(
