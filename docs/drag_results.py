@@ -19,7 +19,7 @@ import numpy as np
 
 from solver.analysis import Evaluator
 from solver.boundary_layer import drag_change_percent, drag_of_evaluation
-from workbench.design import DesignSettings, build_design_case, configured_problem
+from workbench.design import DISSERTATION_GRADIENT, DesignSettings, build_design_case, configured_problem
 
 DOCS = Path(__file__).resolve().parent
 
@@ -33,7 +33,11 @@ CFD_CHANGE = {
 
 def drag_rows(run: dict) -> list[dict]:
     p = run["params"]
-    settings = DesignSettings(run["case"], {}, p["bias"], p["weight"], tuple(p["alphas_deg"]))
+    # the fit the run was made with (run files written before they named one: the first-order)
+    gradient = p.get("gradient", DISSERTATION_GRADIENT)
+    settings = DesignSettings(
+        run["case"], {}, p["bias"], p["weight"], tuple(p["alphas_deg"]), gradient=gradient
+    )
     case = build_design_case(settings)
     problem = configured_problem(case, settings)
     evaluator = Evaluator(problem)

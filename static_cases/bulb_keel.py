@@ -110,7 +110,10 @@ Conventions of this case
   0.155 / 0.282; without the panel weights, the region still trimmed at 3 %, 0.346 / 0.422),
   0.213 / 0.275 on the 2× mesh and 0.197 / 0.256 on the 4× one (4°: −1.2 %; 0°: +8.7 %):
   the original meets G_crit = 0.39 at both angles; the junction-corner G that the previous
-  bullet describes (and that the optimiser removed) is what grew with the mesh.
+  bullet describes (and that the optimiser removed) is what grew with the mesh. That G is
+  still reported, unweighted, beside G_M (``Evaluation.G_edges``): 0.35 / 0.42 on the
+  original (cubic fit), above G_crit at 4°. ``stratford_edges="full"`` with the first-order
+  fit is the dissertation's set-up (G_M 0.430 / 0.441 with the defaults' L_lam and recovery).
 - L_lam: linear in the ring's radial fraction across each fairing, from the fin's length at
   the junction to the hull's (bulb's) at the fairing's outer border: maxima at the hull and
   bulb, minima at the fin (Section 4.4.1), for one fairing or both. By default

@@ -74,7 +74,10 @@ Stratford constraint (Eqs. 3.35–3.40): what is ours
   ``stratford_edges="full"`` the dissertation's separated start is back with the first-order
   fit (0.430 / 0.750 traced); the cubic fit resolves the singular corner more sharply
   (0.711 / 0.890, separated at 0° too). The cost is not tapered and converges less well:
-  F_w(k = 0) 17.25, 18.89, 21.40 on 1426, 2861 and 5902 panels (+24 %).
+  F_w(k = 0) 17.25, 18.89, 21.40 on 1426, 2861 and 5902 panels (+24 %). What the taper
+  leaves out is reported beside G_M, not constrained (``Evaluation.G_edges``: the largest
+  unweighted G on those panels): 0.72 / 0.90 on the original with the cubic fit, above
+  G_crit at both angles, at the root trailing-edge corner the next bullet describes.
 - Before the taper (``stratford_edges="full"``, first-order fit), where G is largest: at
   α = 8°, on the fuselage panels in the corner just ahead of the root trailing edge (x ≈ 4.1 m,
   G ≈ 0.58 per streamline, recovery from the root's suction peak

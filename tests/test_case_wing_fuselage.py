@@ -464,6 +464,27 @@ def test_stratford_number_on_the_fairing(case, jm, region_evaluation):
         assert r.is_recovery[region].sum() > 0.2 * len(region)
 
 
+def test_the_corner_the_taper_leaves_out_is_reported_not_hidden(case, evaluation):
+    """G next to the trailing edge and the junction is left out of G_M (it does not converge
+    with the mesh), but computed unweighted there and reported: on the original it is above
+    G_crit at both angles (the corner the dissertation's CFD sees separate at 8°), while G_M
+    is below. The report must not change the constraint: G_M is the same without it."""
+    ev, e = evaluation
+    st = case.problem.stratford
+    weights = st.panel_weights
+    full = wf.build(wf.Params(stratford_edges="full")).problem.stratford.region_idx
+    # the reported panels: every panel of the untapered region that the taper weights down
+    np.testing.assert_array_equal(np.sort(st.edge_idx), np.sort(full[weights[full] < 1.0]))
+    assert len(np.setdiff1d(st.edge_idx, st.region_idx)) > 0  # the left-out band is among them
+    assert e.G_edges.shape == (2,) and np.all(e.G_edges > st.g_crit) and np.all(e.G_M < st.g_crit)
+    for r, g_edge in zip(e.stratford, e.G_edges):
+        assert g_edge == pytest.approx(np.max(np.real(r.g_unweighted)[st.edge_idx]))
+    quiet = Evaluator(replace(case.problem, stratford=replace(st, edge_idx=None)), ev.stencil)
+    q = quiet.evaluate(np.zeros(ev.n_design))  # its own parameters: the edge panels not traced
+    np.testing.assert_allclose(q.G_M, e.G_M, rtol=1e-12)
+    assert np.all(np.isnan(q.G_edges))
+
+
 def test_laminar_length_defaults_are_the_streamline_integrals(case, jm, region_evaluation):
     """The dissertation's procedure (Section 4.3): ∫ (V/Vmax)⁵ ds at α = 8°, fuselage and wing."""
     _, e = region_evaluation

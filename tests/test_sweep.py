@@ -111,6 +111,28 @@ def test_a_start_shape_the_case_names_is_an_axis_without_a_stored_run():
         plan_members(SweepAxes("wing_fuselage", {"weight": [0.5]}, {}, ["dented"]), None)
 
 
+def test_a_choice_parameter_and_the_fit_reach_every_member():
+    """``--param stratford_edges=tapered,full`` is an axis of names; ``--gradient`` is the fit
+    of every member; a name where the case wants a number (or the reverse) is one line."""
+    from workbench.__main__ import build_parser
+    from workbench.service.sweep import plan_members
+    from workbench.sweep_cli import axes_from_args
+
+    def axes_of(*argv):
+        return axes_from_args(build_parser().parse_args(["sweep", *argv]))
+
+    axes = axes_of("wing_fuselage", "--param", "stratford_edges=tapered,full", "--gradient", "linear")
+    assert axes.params == {"stratford_edges": ["tapered", "full"]} and axes.gradient == "linear"
+    planned = plan_members(axes, None)
+    assert [m["settings"].case_params["stratford_edges"] for m in planned] == ["tapered", "full"]
+    assert {m["settings"].gradient for m in planned} == {"linear"}
+    assert SweepAxes.from_json(axes.to_json()) == axes
+    with pytest.raises(ValueError, match="takes numbers"):
+        plan_members(axes_of("hpv_fairing", "--param", "n_girth=many"), None)
+    with pytest.raises(ValueError, match="one of its names"):
+        plan_members(axes_of("wing_fuselage", "--param", "stratford_edges=2"), None)
+
+
 # --- the store ------------------------------------------------------------------------------
 def test_old_database_gains_the_sweep_columns_and_keeps_its_runs(tmp_path):
     db = tmp_path / "old.db"

@@ -59,8 +59,38 @@ def test_optimise_writes_the_run_and_the_full_body(tmp_path):
     assert np.isclose(-body.bounds[0][1], body.bounds[1][1], rtol=1e-6)
 
 
+def test_optimise_reports_the_corner_the_taper_leaves_out_and_takes_the_dissertation_set_up(tmp_path):
+    """The keel's default run prints and stores the G next to its trailing edge and junctions
+    (above G_crit 0.39 at 4° on the original, where G_M is below); in the dissertation's set-up
+    (``--gradient linear --param stratford_edges=full``) nothing is left out to report."""
+    out = tmp_path / "keel.json"
+    proc = run("optimise", "bulb_keel", "--max-iter", "1", "--json", out, "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    final = json.loads(out.read_text())["final"]
+    edges0 = final["G_edges0_per_angle"]
+    g_m0 = json.loads(out.read_text())["iterations"][0]["G_M_per_angle"]
+    assert len(edges0) == 2 and edges0[1] > 0.39 > max(g_m0)
+    assert "next to trailing edges and junctions" in proc.stdout
+    # the flag is the final shape's: one step already lowers it
+    assert ("above G_crit" in proc.stdout) == (max(final["G_edges_per_angle"]) > 0.39)
+    full = tmp_path / "keel_full.json"
+    proc = run(
+        "optimise", "bulb_keel", "--max-iter", "1", "--gradient", "linear",
+        "--param", "stratford_edges=full", "--json", full, "--quiet",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(full.read_text())
+    assert report["final"]["G_edges0_per_angle"] is None
+    assert report["params"]["gradient"] == "linear"
+    assert report["params"]["stratford_edges"] == "full"
+    assert "next to trailing edges" not in proc.stdout
+
+
 def test_bad_input_gives_one_line_and_exit_2(tmp_path):
     for args in (
+        ["optimise", "bulb_keel", "--param", "stratford_edges=sideways"],
+        ["optimise", "bulb_keel", "--param", "no_such_param=1"],
+        ["optimise", "bulb_keel", "--gradient", "spline"],
         ["optimise", "nope"],
         ["optimise", "sphere"],
         ["optimise", "hpv_fairing", "--weight", "0.5"],

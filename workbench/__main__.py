@@ -245,6 +245,7 @@ def cmd_optimise(args) -> int:
             "bias": problem.cost.bias_per_m,
             "weight": problem.cost.angle_weight,
             "alphas_deg": list(problem.flow.alphas_deg),
+            "gradient": problem.gradient,
             "max_iter": args.max_iter,
         },
         "iterations": [
