@@ -124,6 +124,10 @@ def run_case(name: str) -> dict:
         "F_change_percent": 100.0 * (last.F / first.F - 1.0),
         "G_M0": first.G_M.tolist(),
         "G_M": last.G_M.tolist(),
+        # next to trailing edges and junctions: reported, not constrained (None: no such panels)
+        "G_edges0": first.G_edges.tolist() if np.all(np.isfinite(first.G_edges)) else None,
+        "G_edges": last.G_edges.tolist() if np.all(np.isfinite(last.G_edges)) else None,
+        "gradient": problem.gradient,
         "g_crit": None if problem.stratford is None else problem.stratford.g_crit,
         "feasible": last.is_feasible,
         "max_violation": last.max_violation,

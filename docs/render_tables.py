@@ -80,11 +80,21 @@ def _stratford_column(run: dict) -> str:
     return f"{', '.join(pairs)} ({run['g_crit']:.2f})"
 
 
+def _edges_column(run: dict) -> str:
+    """The largest G next to trailing edges and junctions, before → after, per angle ("–" for
+    a case without such panels or a run from before it was reported)."""
+    before, after = run.get("G_edges0"), run.get("G_edges")
+    if not before or not after:
+        return "–"
+    return ", ".join(f"{b:.2f} → {a:.2f}" for b, a in zip(before, after))
+
+
 def case_results_table(results: dict) -> str:
     """The default optimisation of every case in ``docs/case_results.json`` as a Markdown table."""
     lines = [
-        "| run | F before → after | G_M before → after (limit) | feasible | iterations | time |",
-        "|---|---|---|---|---|---|",
+        "| run | F before → after | G_M before → after (limit) | G next to edges and junctions "
+        "(reported) | feasible | iterations | time |",
+        "|---|---|---|---|---|---|---|",
     ]
     for run in sorted(results.values(), key=_run_order):
         pct = run["F_change_percent"]
@@ -92,7 +102,7 @@ def case_results_table(results: dict) -> str:
         ending = {"converged": "", "iteration_limit": " (limit)"}.get(run["status"], f" ({run['status']})")
         lines.append(
             f"| {_run_label(run)} | {run['F0']:.4g} → {run['F']:.4g} ({change} %) | "
-            f"{_stratford_column(run)} | {'yes' if run['feasible'] else 'no'} | "
+            f"{_stratford_column(run)} | {_edges_column(run)} | {'yes' if run['feasible'] else 'no'} | "
             f"{run['n_iter']}{ending} | {_seconds(run['wall_s'])} |"
         )
     return "\n".join(lines)
