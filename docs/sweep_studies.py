@@ -3,7 +3,7 @@ store) and write their summaries to docs/sweeps/ and the tables into docs/sweeps
 
     python docs/sweep_studies.py [--max-iter 300] [--workers 2] [--db sweep_studies.db] [STUDY ...]
 
-STUDY is one of fairing_bias, wing_weight, keel_weight (default: all). They reproduce the
+STUDY is one of fairing_bias, wing_weight, wing_families, keel_weight (default: all). They reproduce the
 dissertation's studies in its set-up (``workbench.design.dissertation_settings``: the
 first-order surface fit, the Stratford region at full weight up to the trailing edges and
 junctions). Each is one
@@ -50,14 +50,49 @@ STUDIES = {
         [0.0, 0.25, 0.5, 0.75, 1.0],
         ["original", "indented"],
     ),
+    # Section 4.3's two families: the intermediate weights from the w = 0 optimum and from the
+    # w = 1 optimum (each the wing_weight member of that weight from the original shape)
+    "wing_families": (
+        "Wing-fuselage, the dissertation's two families: w = 0.25, 0.5, 0.75 from the w = 0 and "
+        "the w = 1 optima",
+        "wing_fuselage",
+        "weight",
+        [0.25, 0.5, 0.75],
+        [("wing_weight", 0.0), ("wing_weight", 1.0)],
+    ),
     "keel_weight": ("Bulb keel, angle weight w", "bulb_keel", "weight", [0.0, 0.5, 1.0], ["original"]),
 }
+
+
+def resolved_starts(store: SweepStore, ids: dict[str, str], starts: list) -> list[str]:
+    """Start names, with each (study, value) replaced by the run id of that study's member of
+    that axis value started from the original shape (the study must be done already)."""
+    out = []
+    for start in starts:
+        if isinstance(start, str):
+            out.append(start)
+            continue
+        study, value = start
+        if study not in ids:
+            raise SystemExit(f"the study {study} must be done before the ones that start from it")
+        members = [
+            run
+            for run in store.list_runs()
+            if run.sweep_id == ids[study]
+            and (run.axis_values or {}).get(STUDIES[study][2]) == value
+            and (run.axis_values or {}).get("start") == "original"
+        ]
+        if len(members) != 1:
+            raise SystemExit(f"{study} has {len(members)} members with {STUDIES[study][2]} = {value:g}")
+        out.append(members[0].id)
+    return out
 
 
 def done_sweep(
     store: SweepStore, case: str, axis: str, values: list[float], starts: list[str], max_iter: int
 ) -> str | None:
-    """The id of a finished sweep of these axes, start shapes and iteration limit in the store."""
+    """The id of a finished sweep of these axes, start shapes and iteration limit in the store,
+    every member of it done (not failed)."""
     for sweep in reversed(store.list_sweeps()):
         spec = sweep.spec
         # a sweep stored before sweeps named a fit ran the dissertation's set-up (no params)
@@ -70,6 +105,7 @@ def done_sweep(
             and (set_up or legacy)
             and spec.get("starts", ["original"]) == starts
             and spec.get("max_iter") == max_iter
+            and all(run.status == "done" for run in store.members(sweep.id))  # none failed
         ):
             return sweep.id
     return None
@@ -145,7 +181,16 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         ap.error(f"unknown study {unknown[0]!r}; the studies are {', '.join(STUDIES)}")
     ids = {}
-    for name, (_, case, axis, values, starts) in STUDIES.items():
+    for name, (_, case, axis, values, start_spec) in STUDIES.items():
+        store = SweepStore(args.db)
+        try:
+            starts = resolved_starts(store, ids, start_spec)
+        except SystemExit:
+            if name in (args.studies or STUDIES):
+                raise
+            continue  # not asked for and its starts not there: nothing to report
+        finally:
+            store.close()
         if name in (args.studies or STUDIES):
             ids[name] = run_study(args.db, case, axis, values, starts, args.max_iter, args.workers)
         else:  # not asked for: reported if it is done already

@@ -27,6 +27,9 @@ def member_drag(settings: dict, k0: list[float], k1: list[float]) -> dict[str, A
     try:
         from workbench.design import DesignSettings, build_design_case, configured_problem
         from workbench.drag_report import drag_before_after
+        from workbench.service.thread_share import use_thread_share
+
+        use_thread_share()  # before any kernel runs (workbench/service/thread_share.py)
 
         design = DesignSettings.from_dict(settings)
         case = build_design_case(design)

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 from workbench.service.records import IterateRecord
+from workbench.service.thread_share import use_thread_share
 from workbench.service.worker import StratfordFrozen, WorkerMessage, WorkerSpec, run_worker
 
 #: seconds a task waits for the member's progress (the client sets it, {} at first, before submitting)
@@ -85,6 +86,7 @@ def run_member(run_id: str, spec: WorkerSpec, channel: SweepChannel) -> str:
     """The Dask task of one member; returns its run id (the outcome travels by the queue)."""
     from distributed import Event, Queue, Variable, get_worker
 
+    use_thread_share()  # before any kernel runs (workbench/service/thread_share.py)
     # the same quiet streamline warnings as the headless command (workbench/__main__.py)
     logging.getLogger("solver.streamlines").setLevel(logging.ERROR)
     queue, progress = Queue(channel.queue), Variable(channel.progress_of(run_id))
