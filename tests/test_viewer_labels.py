@@ -118,6 +118,21 @@ def test_readout_names_each_stratford_number():
     assert "soft max G\\_M 0.36 ✗ violated" in run and "Stratford parameters frozen (run r1)" in run
 
 
+def test_readout_shows_the_corner_the_taper_leaves_out_and_flags_it_above_g_crit():
+    """G next to trailing edges and junctions (Evaluation.G_edges) is shown beside G_M, flagged
+    where it exceeds G_crit; absent for a case without such panels (nan) or without an
+    evaluation (a stored run's iterate)."""
+    above = state_markdown(
+        _state(evaluation=SimpleNamespace(G_edges=np.array([0.72, 0.90]))), (0.0, 8.0), 0.5
+    )
+    assert "next to trailing edges and junctions" in above and "max G 0.72 / 0.9" in above
+    assert "above G\\_crit" in above
+    below = state_markdown(_state(evaluation=SimpleNamespace(G_edges=np.array([0.2, 0.3]))), (0.0, 8.0), 0.5)
+    assert "next to trailing edges" in below and "above G\\_crit" not in below
+    for state in (_state(evaluation=SimpleNamespace(G_edges=np.array([np.nan]))), _state()):
+        assert "next to trailing edges" not in state_markdown(state, (0.0,), 0.39)
+
+
 def _strip(n: int) -> PanelMesh:
     """n unit quads in a row along x (z up), for marker placement."""
     nodes = np.array([[x, y, 0.0] for x in range(n + 1) for y in (0.0, 1.0)], dtype=float)
