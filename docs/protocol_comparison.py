@@ -28,7 +28,7 @@ STRATFORD_CASES = ("hpv_fairing", "wing_fuselage", "bulb_keel")
 SETUPS = (
     ("old", "region", "continue", None),
     ("new", "streamline", "restart", None),
-    ("new-indented", "streamline", "restart", "indented"),  # the wing's second family (4.3)
+    ("new-indented", "streamline", "restart", "indented"),  # another start, another optimum (4.3)
 )
 #: the cases whose L_lam is traced per design angle by default; the old set-up uses their
 #: earlier one law for both angles (``laminar="fixed"``)

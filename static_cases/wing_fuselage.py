@@ -704,7 +704,9 @@ def build(params: Params = Params()) -> Case:
         "wake_slope_deg": float(np.degrees(np.arctan(g.wake_slope))),
         "reynolds_root_chord": p.speed_m_s * cr / p.nu_m2_s,
         "wetted_area_m2": float(2.0 * mesh.areas.sum()),
-        # A second initial shape (Section 4.3: two families of solutions from different starts):
+        # A second initial shape (Section 4.3 found that the start decides which optimum is
+        # reached; its own two families start from the w = 0 and w = 1 optima, a sweep with
+        # --start RUN_ID: docs/sweeps.md):
         # every control point at −INDENTED_START_FRACTION of the bound, the fuselage pressed in
         # along the span around the whole root (half the bound: inside the range every design
         # of which is a valid mesh). `workbench optimise wing_fuselage --start indented`.
