@@ -143,14 +143,16 @@ def test_adjoint_gradients_through_the_fast_path():
     scale = np.abs(grad_dense.dF_dk).max()
     np.testing.assert_allclose(grad.dF_dk, grad_dense.dF_dk, rtol=1e-4, atol=1e-6 * scale)
 
-    h = 1e-3
-    for c in (0, 5):
+    def central(c: int, h: float) -> float:
         kp, km = k0.copy(), k0.copy()
         kp[c] += h
         km[c] -= h
-        fd = (fast.evaluate(kp).F - fast.evaluate(km).F) / (2 * h)
-        # a sanity check only: on this problem central differences at h = 1e-3 differ from the
-        # adjoint by ~1.6e-3 relative for the dense path as well (truncation; Richardson with
-        # 2e-3/1e-3 moved it only to 1.6e-3, larger steps leave the quadratic range); the
-        # exactness of the fast adjoint is the dense-adjoint comparison above (1e-4)
+        return (fast.evaluate(kp).F - fast.evaluate(km).F) / (2 * h)
+
+    for c in (0, 5):
+        # a sanity check only: with the cubic fit, central differences of control point 0 at
+        # h = 1e-3 are 0.7 % off the adjoint (truncation: 7.063, 7.040, 7.005, 6.997 at h = 2,
+        # 1, 0.5, 0.25e-3 against 6.9925, dense path); Richardson on 5e-4/2.5e-4 is 2.6e-4
+        # off. The exactness of the fast adjoint is the dense-adjoint comparison above (1e-4)
+        fd = (4.0 * central(c, 2.5e-4) - central(c, 5e-4)) / 3.0
         assert abs(grad.dF_dk[c] - fd) <= 3e-3 * abs(fd) + 1e-5 * scale

@@ -13,6 +13,7 @@ import pytest
 from solver.analysis import Evaluator
 from solver.boundary_layer import drag_of_evaluation
 from static_cases import build_case
+from workbench.design import DesignSettings
 from workbench.service.records import IterateRecord
 from workbench.service.run_manager import record_worker_message
 from workbench.service.run_store import RunStore
@@ -22,7 +23,9 @@ with warnings.catch_warnings():
     warnings.simplefilter("ignore")
     from fastapi.testclient import TestClient
 
-SETTINGS = {"case": "hpv_fairing", "case_params": {}, "bias": None, "weight": None, "alphas_deg": None}
+#: the case's defaults as a run stores them (the fit named: without one a record is read in the
+#: dissertation's set-up, workbench.design.DesignSettings.from_dict)
+SETTINGS = DesignSettings("hpv_fairing").to_dict()
 
 
 class _Flag:
