@@ -41,7 +41,11 @@ def test_readme_blocks_equal_what_the_committed_json_renders():
 def test_a_stale_block_is_rewritten_and_a_missing_marker_is_refused():
     text = README.read_text(encoding="utf-8")
     blocks = render_tables.render_blocks()
-    stale = re.sub(r"\| 251 \|", "| 999 |", text, count=1)
+    # the first row of the generated case table, changed as a stale copy would be
+    block = text.index("<!-- generated: case_results")
+    row = re.search(r"^\|[^\n]*\| (yes|no) \|[^\n]*$", text[block:], re.M)
+    assert row is not None
+    stale = text[:block] + text[block:].replace(row.group(0), "| a stale row |", 1)
     assert stale != text
     assert render_tables.replace_blocks(stale, blocks) == text
     without = text.replace("<!-- end generated: speed -->", "")
