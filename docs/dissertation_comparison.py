@@ -67,8 +67,13 @@ def claims(rows: dict, cases: dict) -> list[str]:
             return "not measured", "not measured"
         w = c["max_half_width_x_m"]
         moved = w["optimised"] - w["original"]
-        text = f"widest section x {w['original']:.2f} → {w['optimised']:.2f} m (old protocol, {run})"
-        return text, "matches" if moved < 0 else f"differs: it moved {moved:+.2f} m (aft)"
+        text = (
+            f"widest section x {w['original']:.3f} → {w['optimised']:.3f} m (the defaults, "
+            f"docs/case_results.json {run})"
+        )
+        if moved < -0.01:  # forward by more than a centimetre (a node spacing is ~5 cm)
+            return text, "matches"
+        return text, f"differs: it moved {moved:+.3f} m ({'aft' if moved > 0 else 'less than 1 cm'})"
 
     out = ["| dissertation (Chapter 4) | measured here | verdict |", "|---|---|---|"]
     text, verdict = widest("hpv_fairing_b0")
