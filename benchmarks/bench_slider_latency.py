@@ -66,17 +66,22 @@ def _with_gradient(gradient: str | None) -> None:
     import dataclasses
 
     import workbench.session as session_module
-    from workbench.design import build_design_case
+    from workbench.design import build_design_case, configured_problem
 
     if gradient is None:
         session_module.build_design_case = build_design_case
+        session_module.configured_problem = configured_problem
         return
 
     def build(settings):
         case = build_design_case(settings)
         return dataclasses.replace(case, problem=dataclasses.replace(case.problem, gradient=gradient))
 
+    def configured(case, settings):  # the settings name a fit of their own (their default)
+        return dataclasses.replace(configured_problem(case, settings), gradient=gradient)
+
     session_module.build_design_case = build  # type: ignore[assignment]
+    session_module.configured_problem = configured  # type: ignore[assignment]
 
 
 def run(
