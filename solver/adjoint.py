@@ -48,6 +48,7 @@ from .postprocess_derivatives import (
     panel_geometry_vjp,
     stratford_geometry_partials,
     surface_gradient_vjp,
+    weight_bars,
 )
 from .surface import Stencil
 
@@ -229,15 +230,7 @@ def _post_processing_bars(
     n = mesh.n_panels
     moving = evaluator.deformation.moving_panel_idx
     rows, positioned = _affected_rows(stencil, moving, evaluator.deformation.moving_node_idx, n, mesh.n_nodes)
-    idx = stencil.neighbour_idx[rows]
-    safe = np.where(idx >= 0, idx, rows[:, None])
-    phi, cp = sol.potential, fields.cp
-    d_phi = phi[:, safe] - phi[:, rows, None]  # (F, R, K)
-    d_cp = cp[:, safe] - cp[:, rows, None]
-    w_bar = np.zeros((n_out, len(rows), stencil.max_neighbours, 3))
-    for f in range(sol.n_freestreams):
-        w_bar += v_bar[:, f, rows, None, :] * d_phi[f, None, :, :, None]
-        w_bar += g_bar[:, f, rows, None, :] * d_cp[f, None, :, :, None]
+    w_bar = weight_bars(rows, stencil.neighbour_idx[rows], sol.potential, fields.cp, v_bar, g_bar)
     c_bar, n_bar, node_bar = fit_weights_vjp(
         mesh.nodes, mesh.centroids, mesh.normals, stencil, rows, w_bar, height_panels=positioned
     )

@@ -286,6 +286,42 @@ def fit_weights_vjp(
 
 
 @numba.njit(cache=True, nogil=True)
+def _weight_bars_kernel(rows, safe, phi, cp, v_bar, g_bar, out):
+    n_out, n_f = v_bar.shape[0], v_bar.shape[1]
+    for r in range(len(rows)):
+        i = rows[r]
+        for j in range(safe.shape[1]):
+            s = safe[r, j]
+            for f in range(n_f):
+                d_phi = phi[f, s] - phi[f, i]
+                d_cp = cp[f, s] - cp[f, i]
+                for o in range(n_out):
+                    for a in range(3):
+                        out[o, r, j, a] += v_bar[o, f, i, a] * d_phi + g_bar[o, f, i, a] * d_cp
+
+
+def weight_bars(rows, neighbour_idx, phi, cp, v_bar, g_bar) -> np.ndarray:
+    """W̄ (n_out, R, K, 3) of the fit weights of panels ``rows``: Σ_f V̄_f ⊗ ΔΦ_f + ḡ_f ⊗ ΔCp_f,
+    the differences to each stencil neighbour (``neighbour_idx`` (R, K), −1 for none, which
+    gets zero). One compiled pass: the (n_out, R, K, 3) products of the broadcast form were the
+    largest numpy cost of the cubic fit's reverse mode."""
+    rows = np.ascontiguousarray(rows, dtype=np.int64)
+    idx = np.asarray(neighbour_idx)
+    safe = np.ascontiguousarray(np.where(idx >= 0, idx, rows[:, None]), dtype=np.int64)
+    out = np.zeros((v_bar.shape[0], len(rows), idx.shape[1], 3))
+    _weight_bars_kernel(
+        rows,
+        safe,
+        np.ascontiguousarray(phi, dtype=float),
+        np.ascontiguousarray(cp, dtype=float),
+        np.ascontiguousarray(v_bar, dtype=float),
+        np.ascontiguousarray(g_bar, dtype=float),
+        out,
+    )
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
 def _gradient_transpose_kernel(weights, nbr_idx, values_bar, out):
     n_b = values_bar.shape[0]
     for i in range(nbr_idx.shape[0]):
