@@ -20,7 +20,7 @@ import time
 import numpy as np
 
 from solver.analysis import Evaluator
-from solver.surface import DEFAULT_GRADIENT, GRADIENT_FITS
+from solver.gradient_fits import DEFAULT_GRADIENT, GRADIENT_FITS
 from static_cases import CASE_NAMES, build_case, default_params
 
 #: resolution parameters of each case, scaled by √2 (level 1) and 2 (level 2)
@@ -70,6 +70,10 @@ def measure(case: str, level: int, gradient: str) -> dict:
         "n_panels": problem.mesh.n_panels,
         "F": ev.F,
         "G_M": [float(g) for g in ev.G_M],
+        # next to trailing edges and junctions: reported, not constrained (None: no such panels)
+        "G_edges": [float(g) for g in ev.G_edges]
+        if len(ev.G_edges) and np.all(np.isfinite(ev.G_edges))
+        else None,
         "alphas_deg": [float(a) for a in problem.flow.alphas_deg],
         "time_s": round(time.perf_counter() - t0, 2),
     }
@@ -80,19 +84,32 @@ def markdown(report: dict) -> str:
         f"Fit: `{report['gradient']}`. F_w and G_M at the original shape; "
         "change = (finest − default)/default.",
         "",
-        "| case | panels | F_w | G_M per angle |",
-        "|---|---|---|---|",
+        "| case | panels | F_w | G_M per angle | G next to edges (reported) |",
+        "|---|---|---|---|---|",
     ]
+
+    def per_angle(values, alphas) -> str:
+        return ", ".join(f"{g:.4f} ({a:g}°)" for g, a in zip(values, alphas)) if values else "—"
+
+    def change_of(first, last) -> str:
+        if not first or not last:
+            return "—"
+        return ", ".join(f"{100 * (g1 / g0 - 1.0):+.1f} %" for g0, g1 in zip(first, last))
+
     for case, rows in report["cases"].items():
         for r in rows:
-            angles = ", ".join(f"{g:.4f} ({a:g}°)" for g, a in zip(r["G_M"], r["alphas_deg"])) or "—"
-            lines.append(f"| {case} | {r['n_panels']} | {r['F']:.4f} | {angles} |")
+            lines.append(
+                f"| {case} | {r['n_panels']} | {r['F']:.4f} | {per_angle(r['G_M'], r['alphas_deg'])} | "
+                f"{per_angle(r.get('G_edges'), r['alphas_deg'])} |"
+            )
         if len(rows) > 1:
             df = rows[-1]["F"] / rows[0]["F"] - 1.0
-            dg = [g1 / g0 - 1.0 for g0, g1 in zip(rows[0]["G_M"], rows[-1]["G_M"])]
-            change = ", ".join(f"{100 * d:+.1f} %" for d in dg) or "—"
             ratio = rows[-1]["n_panels"] / rows[0]["n_panels"]
-            lines.append(f"| {case}: change | ×{ratio:.1f} | {100 * df:+.1f} % | {change} |")
+            lines.append(
+                f"| {case}: change | ×{ratio:.1f} | {100 * df:+.1f} % | "
+                f"{change_of(rows[0]['G_M'], rows[-1]['G_M'])} | "
+                f"{change_of(rows[0].get('G_edges'), rows[-1].get('G_edges'))} |"
+            )
     return "\n".join(lines) + "\n"
 
 
