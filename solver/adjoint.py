@@ -232,7 +232,14 @@ def _post_processing_bars(
     rows, positioned = _affected_rows(stencil, moving, evaluator.deformation.moving_node_idx, n, mesh.n_nodes)
     w_bar = weight_bars(rows, stencil.neighbour_idx[rows], sol.potential, fields.cp, v_bar, g_bar)
     c_bar, n_bar, node_bar = fit_weights_vjp(
-        mesh.nodes, mesh.centroids, mesh.normals, stencil, rows, w_bar, height_panels=positioned
+        mesh.nodes,
+        mesh.centroids,
+        mesh.normals,
+        stencil,
+        rows,
+        w_bar,
+        height_panels=positioned,
+        heights=None if fields.heights is None else np.real(fields.heights),
     )
     # only the moving panels' own geometry changes: the explicit partials are needed there
     c_bar, n_bar = c_bar[:, moving], n_bar[:, moving]

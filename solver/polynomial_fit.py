@@ -155,11 +155,17 @@ def basis(x, y):
     return np.stack([x, y, x * x, x * y, y * y, x * x * x, x * x * y, x * y * y, y * y * y], axis=-1)
 
 
-def fit_points(nodes, centroids, normals, stencil: Stencil):
-    """(N, 3) [m]: where each panel's value sits, c + β η n (the module docstring, item 1)."""
+def fit_heights(nodes, centroids, normals, stencil: Stencil):
+    """(N,) η [m]: the reconstructed surface's height above each centroid along n."""
     q = _polynomial(stencil)
+    return surface_heights(nodes, np.asarray(centroids), np.asarray(normals), q.surface)
+
+
+def fit_points(nodes, centroids, normals, stencil: Stencil, heights=None):
+    """(N, 3) [m]: where each panel's value sits, c + β η n (the module docstring, item 1);
+    ``heights``: η already computed on this geometry (:func:`fit_heights`)."""
     c, nrm = np.asarray(centroids), np.asarray(normals)
-    eta = surface_heights(nodes, c, nrm, q.surface)
+    eta = fit_heights(nodes, c, nrm, stencil) if heights is None else np.asarray(heights)
     return c + POSITION_DEPTH_FRACTION * eta[:, None] * nrm
 
 
@@ -207,7 +213,7 @@ def weights_at_points(points, normals, stencil: Stencil) -> np.ndarray:
     return along + cy[..., None] * e2[:, None, :] / rho_y[..., None]
 
 
-def polynomial_weights(nodes, centroids, normals, stencil: Stencil) -> np.ndarray:
+def polynomial_weights(nodes, centroids, normals, stencil: Stencil, heights=None) -> np.ndarray:
     """Weights W (N, K, 3) of the second-order fit, ``g_i = Σ_k W[i, k] (f[nbr_ik] − f_i)``.
 
     Parameters
@@ -227,7 +233,7 @@ def polynomial_weights(nodes, centroids, normals, stencil: Stencil) -> np.ndarra
             f"centroids and normals must have shape ({n}, 3) for this stencil; got {c.shape} "
             f"and {nrm.shape}: build the stencil from the same mesh."
         )
-    return weights_at_points(fit_points(nodes, c, nrm, stencil), nrm, stencil)
+    return weights_at_points(fit_points(nodes, c, nrm, stencil, heights), nrm, stencil)
 
 
 def _polynomial(stencil: Stencil) -> PolynomialFit:

@@ -235,6 +235,7 @@ def fit_geometry_vjp(
     rows: np.ndarray,
     weights_bar: np.ndarray,
     height_panels: np.ndarray | None = None,
+    heights: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Reverse mode of :func:`solver.polynomial_fit.polynomial_weights` over a subset of fits.
 
@@ -247,6 +248,9 @@ def fit_geometry_vjp(
     height_panels : (P,) int, optional
         The panels whose surface height η can change (their corners or reconstruction nodes
         move); the reverse pass through the reconstruction is skipped elsewhere (default: all).
+    heights : (N,) float, optional
+        η of the forward pass on this same geometry (``SurfaceFields.heights``); computed
+        again when omitted.
 
     Returns
     -------
@@ -263,7 +267,12 @@ def fit_geometry_vjp(
     c, nrm, rows, wbar = checked_vjp_arguments(stencil, centroids, normals, rows, weights_bar)
     n_b = wbar.shape[0]
     rings = q.surface
-    eta = surface_heights(x, c, nrm, rings)
+    if heights is None:
+        eta = surface_heights(x, c, nrm, rings)
+    else:
+        eta = np.asarray(heights, dtype=float)
+        if eta.shape != (n,):
+            raise ValueError(f"heights must hold one value per panel ({n}); got shape {eta.shape}.")
     s = c + POSITION_DEPTH_FRACTION * eta[:, None] * nrm
     s_bar = np.zeros((n_b, n, 3))
     n_bar = np.zeros((n_b, n, 3))

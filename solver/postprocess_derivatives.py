@@ -268,8 +268,10 @@ def fit_weights_vjp(
     rows: np.ndarray,
     weights_bar: np.ndarray,
     height_panels: np.ndarray | None = None,
+    heights: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """Reverse mode of :func:`solver.surface.fit_weights` over the fits ``rows``.
+    """Reverse mode of :func:`solver.surface.fit_weights` over the fits ``rows``; ``heights``:
+    the forward pass's surface heights on this geometry (``SurfaceFields.heights``), if kept.
 
     Returns (c̄, n̄) (B, N, 3) and the node bar (B, n_nodes, 3) of the polynomial fit's surface
     reconstruction (None for the linear fit, whose weights see the nodes only through c and
@@ -282,7 +284,7 @@ def fit_weights_vjp(
         return c_bar, n_bar, None
     from .polynomial_fit_derivatives import fit_geometry_vjp
 
-    return fit_geometry_vjp(nodes, centroids, normals, stencil, rows, weights_bar, height_panels)
+    return fit_geometry_vjp(nodes, centroids, normals, stencil, rows, weights_bar, height_panels, heights)
 
 
 @numba.njit(cache=True, nogil=True)

@@ -532,17 +532,24 @@ def fit_weights(nodes, centroids, normals, stencil: Stencil) -> np.ndarray:
     """W (N, K, 3) of the stencil's fit: :func:`gradient_weights` (linear; ``nodes`` unused) or
     :func:`solver.polynomial_fit.polynomial_weights` (quadratic, cubic: the nodes carry the
     surface)."""
+    return fit_weights_and_heights(nodes, centroids, normals, stencil)[0]
+
+
+def fit_weights_and_heights(nodes, centroids, normals, stencil: Stencil):
+    """(W, η): :func:`fit_weights` and the surface heights η (N,) the polynomial fits place
+    their values with (None for the linear fit), kept for the reverse mode."""
     if not isinstance(stencil, Stencil):
         raise ValueError(f"stencil must be a Stencil from build_stencil; got {type(stencil).__name__}.")
     if stencil.fit == "linear":
-        return gradient_weights(centroids, normals, stencil)
+        return gradient_weights(centroids, normals, stencil), None
     if nodes is None:
         raise ValueError(
             f"the {stencil.fit} fit needs the mesh nodes (its surface reconstruction): pass nodes=."
         )
-    from .polynomial_fit import polynomial_weights
+    from .polynomial_fit import fit_heights, polynomial_weights
 
-    return polynomial_weights(nodes, centroids, normals, stencil)
+    heights = fit_heights(nodes, centroids, normals, stencil)
+    return polynomial_weights(nodes, centroids, normals, stencil, heights), heights
 
 
 def surface_gradient(values: np.ndarray, weights: np.ndarray, stencil: Stencil) -> np.ndarray:
@@ -623,6 +630,8 @@ class SurfaceFields:
     v_inf : (F, 3) float [m/s]
     stencil : Stencil
     weights : (N, K, 3) float [1/m], from :func:`gradient_weights`
+    heights : (N,) float [m] or None, the surface heights η the polynomial fits placed their
+        values with (None for the linear fit), reused by the reverse mode
     """
 
     potential: np.ndarray
@@ -637,6 +646,7 @@ class SurfaceFields:
     v_inf: np.ndarray
     stencil: Stencil = field(repr=False)
     weights: np.ndarray = field(repr=False)
+    heights: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def n_freestreams(self) -> int:
@@ -673,7 +683,7 @@ def fields_from_potential(
     if not np.all(np.isfinite(phi)):
         raise ValueError("the potential contains NaN or inf: the flow solve failed.")
     nrm = np.asarray(normals)
-    weights = fit_weights(nodes, centroids, nrm, stencil)
+    weights, heights = fit_weights_and_heights(nodes, centroids, nrm, stencil)
     velocity = surface_gradient(phi, weights, stencil)
     speed2 = np.sum(velocity * velocity, axis=-1)
     speed = np.sqrt(speed2)
@@ -693,6 +703,7 @@ def fields_from_potential(
         v_inf=v_inf,
         stencil=stencil,
         weights=weights,
+        heights=heights,
     )
 
 
