@@ -74,7 +74,13 @@ import scipy.sparse
 from .influence import image_signs
 from .mesh import PanelMesh, normalise_symmetry
 from .polynomial_fit_kernels import fit_weights_kernel
-from .surface import COS_MAX_NORMAL_ANGLE, ILL_CONDITIONED_DAMPING, Stencil, _wake_barrier
+from .surface import (
+    COS_MAX_NORMAL_ANGLE,
+    ILL_CONDITIONED_DAMPING,
+    Stencil,
+    _wake_barrier,
+    warn_ill_conditioned,
+)
 from .surface_reconstruction import SurfaceRings, build_surface_rings, surface_heights, tangent_frames
 
 logger = logging.getLogger(__name__)
@@ -426,16 +432,7 @@ def build_polynomial_stencil(mesh: PanelMesh, symmetry=(), wake=None, degree: in
     for i, m in enumerate(member_lists):
         idx[i, : len(m)] = owner[m]
         sgn[i, : len(m)] = owner_signs[m]
-    if not np.all(well):
-        bad = np.nonzero(~well)[0]
-        logger.warning(
-            "%d panel(s) (first: %s) have no well-conditioned least-squares stencil even with "
-            "%d rings of neighbours: their gradient is the damped minimum-norm fit; check the "
-            "mesh for isolated or sliver panels.",
-            len(bad),
-            bad[:5].tolist(),
-            MAX_RINGS,
-        )
+    warn_ill_conditioned(well, f"{MAX_RINGS} rings of neighbours", "damped minimum-norm fit", logger)
     positions = np.zeros((n, k_max, 3))
     mask = idx >= 0
     positions[mask] = sgn[mask] * mesh.centroids[idx[mask]]

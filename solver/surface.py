@@ -257,16 +257,25 @@ def build_linear_stencil(mesh: PanelMesh, symmetry=(), wake=None) -> Stencil:
         if not good0[i]:
             members, levels[i], well[i] = body.widened(i, members)
         members_of.append(members)
-    if not np.all(well):
-        bad = np.nonzero(~well)[0]
-        logger.warning(
-            "%d panel(s) (first: %s) have no well-conditioned least-squares stencil even with "
-            "every vertex neighbour: their gradient is the minimum-norm fit; check the mesh "
-            "for isolated or sliver panels.",
-            len(bad),
-            bad[:5].tolist(),
-        )
+    warn_ill_conditioned(well, "every vertex neighbour", "minimum-norm fit")
     return body.stencil(members_of, levels, well)
+
+
+def warn_ill_conditioned(well: np.ndarray, widest: str, fallback: str, log: logging.Logger = logger) -> None:
+    """Log (on ``log``) the panels whose least-squares stencil stayed ill-conditioned after
+    widening it to ``widest``, and what their gradient is then (``fallback``); nothing when
+    all are well."""
+    if np.all(well):
+        return
+    bad = np.nonzero(~np.asarray(well, dtype=bool))[0]
+    log.warning(
+        "%d panel(s) (first: %s) have no well-conditioned least-squares stencil even with %s: "
+        "their gradient is the %s; check the mesh for isolated or sliver panels.",
+        len(bad),
+        bad[:5].tolist(),
+        widest,
+        fallback,
+    )
 
 
 class _StencilBody:
