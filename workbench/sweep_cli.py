@@ -28,7 +28,6 @@ from workbench.service.sweep_axes import (
     DESIGN_AXES,
     ORIGINAL_START,
     SweepAxes,
-    case_start_names,
     parse_names,
     parse_values,
 )
@@ -198,9 +197,7 @@ def cmd_sweep(args) -> int:
     if args.resume is None:
         axes = axes_from_args(args)
         # everything is checked before the store is opened: bad input leaves nothing behind
-        named = case_start_names(axes)
-        needs_store = any(s != ORIGINAL_START and s not in named for s in axes.starts)
-        planned = plan_members(axes, SweepStore(args.db) if needs_store else None)
+        planned = plan_members(axes, lambda: SweepStore(args.db))  # opened for a stored-run start only
     elif not Path(args.db).is_file():
         raise ValueError(f"no run store {args.db}: give the --db the sweep was run with.")
     # SIGTERM ends the sweep as Ctrl-C does: cancelled, members kept, the cluster closed

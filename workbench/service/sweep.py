@@ -25,7 +25,13 @@ from typing import Any
 from workbench.service.records import RunEvent, RunFinished, RunStarted
 from workbench.service.run_manager import record_worker_message
 from workbench.service.sigint_hold import sigint_held
-from workbench.service.sweep_axes import ORIGINAL_START, SweepAxes, case_start_names, check_members
+from workbench.service.sweep_axes import (
+    ORIGINAL_START,
+    SweepAxes,
+    case_start_names,
+    check_members,
+    default_case,
+)
 from workbench.service.sweep_store import ENDED_MEMBER_STATUSES, SweepStore
 from workbench.service.sweep_task import MemberStarted, SweepChannel, run_member
 from workbench.service.worker import WorkerSpec
@@ -116,14 +122,20 @@ def sweep_client(workers: int | None = None, scheduler: str | None = None) -> It
             cluster.close()
 
 
-def plan_members(axes: SweepAxes, store: SweepStore | None) -> list[dict[str, Any]]:
+def plan_members(
+    axes: SweepAxes, store: SweepStore | Callable[[], SweepStore] | None
+) -> list[dict[str, Any]]:
     """Every member checked against its case (nothing is stored): see sweep_axes.check_members.
-    ``store`` gives the start shapes of ``--start RUN_ID`` (None: only the original start and
-    the start shapes the case names itself)."""
+    ``store`` gives the start shapes of ``--start RUN_ID``: a store, or a function that opens
+    one, called only when a start is a stored run (so that bad input creates no database);
+    None: only the original start and the start shapes the case names itself."""
+    default = default_case(axes)
+    named = case_start_names(default)
     starts = {}
-    named = case_start_names(axes)
     for start in axes.starts:
         if start != ORIGINAL_START and start not in named:
+            if callable(store):
+                store = store()  # the first stored-run start opens it
             last = None if store is None else store.iterate(start, None, with_fields=False)
             if last is None:
                 own = ", ".join([ORIGINAL_START, *sorted(named)])
@@ -132,7 +144,7 @@ def plan_members(axes: SweepAxes, store: SweepStore | None) -> list[dict[str, An
                     "stored run with that id has an iterate."
                 )
             starts[start] = list(last.k)
-    return check_members(axes, starts)
+    return check_members(axes, starts, default)
 
 
 def store_sweep(

@@ -164,25 +164,30 @@ def _member_params(axes: SweepAxes, values: dict[str, Any], kinds: dict[str, typ
     return out
 
 
-def case_start_names(axes: SweepAxes) -> set[str]:
-    """The start shapes the case names itself besides the original (empty for most cases)."""
+def default_case(axes: SweepAxes):
+    """The sweep's case with its default parameters (built once per plan), or ValueError."""
     if axes.own_case is None and axes.case not in CASE_NAMES:
-        return set()  # check_members says what is wrong with the case
-    case = build_design_case(DesignSettings(axes.case, own_case=axes.own_case))
-    return set(case.extra.get("start_shapes", {}))
+        raise ValueError(f"unknown case {axes.case!r}; the cases are {', '.join(CASE_NAMES)}.")
+    return build_design_case(DesignSettings(axes.case, own_case=axes.own_case))
 
 
-def check_members(axes: SweepAxes, start_shapes: dict[str, list[float]]) -> list[dict[str, Any]]:
+def case_start_names(default) -> set[str]:
+    """The start shapes the case (``default_case``) names itself besides the original."""
+    return set(default.extra.get("start_shapes", {}))
+
+
+def check_members(
+    axes: SweepAxes, start_shapes: dict[str, list[float]], default=None
+) -> list[dict[str, Any]]:
     """Every member with its settings, checked against its case: [{"values", "settings", "k0"}].
 
     ``start_shapes`` maps each start run id to its control points; a start the case names
     itself (``case.extra["start_shapes"]``, e.g. the wing's "indented") is taken from each
     member's own case, so it follows a mesh-density axis. ValueError (one line, naming the
-    axis and the allowed range) for the first member the case refuses.
+    axis and the allowed range) for the first member the case refuses. ``default``: the
+    case from :func:`default_case`, when the caller has built it already.
     """
-    if axes.own_case is None and axes.case not in CASE_NAMES:
-        raise ValueError(f"unknown case {axes.case!r}; the cases are {', '.join(CASE_NAMES)}.")
-    default = build_design_case(DesignSettings(axes.case, own_case=axes.own_case))
+    default = default_case(axes) if default is None else default
     if default.params is None and axes.params:
         raise ValueError(f"case {axes.case!r} has no parameters to vary.")
     kinds: dict[str, type] = {}
