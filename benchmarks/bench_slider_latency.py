@@ -60,30 +60,6 @@ STAGES = ("session_s", "assembly_s", "factor_s", "solve_s", "post_s", "other_s",
 UPDATE_KEYS = ("moved_panels", "update_rank_panels", "iterations")
 
 
-def _with_gradient(gradient: str | None) -> None:
-    """Make the session build its cases with the surface-gradient fit ``gradient`` (None: the
-    case's own)."""
-    import dataclasses
-
-    import workbench.session as session_module
-    from workbench.design import build_design_case, configured_problem
-
-    if gradient is None:
-        session_module.build_design_case = build_design_case
-        session_module.configured_problem = configured_problem
-        return
-
-    def build(settings):
-        case = build_design_case(settings)
-        return dataclasses.replace(case, problem=dataclasses.replace(case.problem, gradient=gradient))
-
-    def configured(case, settings):  # the settings name a fit of their own (their default)
-        return dataclasses.replace(configured_problem(case, settings), gradient=gradient)
-
-    session_module.build_design_case = build  # type: ignore[assignment]
-    session_module.configured_problem = configured  # type: ignore[assignment]
-
-
 def run(
     case: str,
     n: int,
@@ -99,11 +75,16 @@ def run(
     if not incremental:  # the fresh assembly and LU of every shape, for comparison
         Evaluator.use_incremental_solves = lambda self: None  # type: ignore[method-assign]
 
-    _with_gradient(gradient)
     rows = []
     # before the session starts (its drag estimate would run beside these LUs)
     lu_before = lu_times(int(build_case(case, params).problem.mesh.n_panels), 5)
-    with viewer_stack(case, params, cache_laminar_length=cache_laminar_length) as stack:
+    from workbench.design import DesignSettings
+
+    # the fit travels with the settings, as it does with a run (None: the default)
+    settings = DesignSettings(
+        case, dict(params or {}), **({} if gradient is None else {"gradient": gradient})
+    )
+    with viewer_stack(case, params, cache_laminar_length=cache_laminar_length, settings=settings) as stack:
         probed, session, viewer = stack.probed, stack.session, stack.viewer
         if not viewer.wait_drawn(1, 60) or probed.scene.wait_for(1, 30) is None:
             raise RuntimeError("the first state was never drawn")
@@ -156,7 +137,7 @@ def run(
         "case": case,
         "case_params": params or {},
         "n_panels": int(session.case.problem.mesh.n_panels),
-        "gradient": session.case.problem.gradient,
+        "gradient": settings.gradient,
         "laminar_cache": cache_laminar_length,
         "n": len(rows),
         "incremental_solves": incremental,

@@ -21,6 +21,7 @@ import numpy as np
 
 from solver.analysis import Evaluator
 from solver.gradient_fits import DEFAULT_GRADIENT, GRADIENT_FITS
+from solver.stratford import reported_edges
 from static_cases import CASE_NAMES, build_case, default_params
 
 #: resolution parameters of each case, scaled by √2 (level 1) and 2 (level 2)
@@ -71,9 +72,7 @@ def measure(case: str, level: int, gradient: str) -> dict:
         "F": ev.F,
         "G_M": [float(g) for g in ev.G_M],
         # next to trailing edges and junctions: reported, not constrained (None: no such panels)
-        "G_edges": [float(g) for g in ev.G_edges]
-        if len(ev.G_edges) and np.all(np.isfinite(ev.G_edges))
-        else None,
+        "G_edges": reported_edges(ev.G_edges),
         "alphas_deg": [float(a) for a in problem.flow.alphas_deg],
         "time_s": round(time.perf_counter() - t0, 2),
     }

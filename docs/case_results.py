@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from solver.optimise import optimise
+from solver.stratford import reported_edges
 from workbench.design import DesignSettings, build_design_case, configured_problem
 from workbench.viewer.charts import cut_samples
 
@@ -125,8 +126,8 @@ def run_case(name: str) -> dict:
         "G_M0": first.G_M.tolist(),
         "G_M": last.G_M.tolist(),
         # next to trailing edges and junctions: reported, not constrained (None: no such panels)
-        "G_edges0": first.G_edges.tolist() if np.all(np.isfinite(first.G_edges)) else None,
-        "G_edges": last.G_edges.tolist() if np.all(np.isfinite(last.G_edges)) else None,
+        "G_edges0": reported_edges(first.G_edges),
+        "G_edges": reported_edges(last.G_edges),
         "gradient": problem.gradient,
         "g_crit": None if problem.stratford is None else problem.stratford.g_crit,
         "feasible": last.is_feasible,

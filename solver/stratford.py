@@ -516,6 +516,13 @@ def edge_maximum(result: StratfordResult, settings: StratfordSettings) -> float:
     return float(np.max(np.real(result.g_unweighted)[np.asarray(settings.edge_idx)]))
 
 
+def reported_edges(g_edges) -> list[float] | None:
+    """The per-angle G next to singular lines (:func:`edge_maximum` of each angle) as a list,
+    None where there is nothing to report (no such panels: nan; no constraint: empty)."""
+    values = [float(v) for v in np.asarray(g_edges, dtype=float).ravel()]
+    return values if values and all(np.isfinite(values)) else None
+
+
 def _heaviside_weights(cp, heaviside: tuple[float, float] | None) -> tuple[np.ndarray, np.ndarray]:
     """The soft Heaviside weight h = 1/(1 + exp((Cp − a1)/a2)) (Eq. 3.40) and ∂h/∂Cp, (N,)
     each; ones and zeros without one."""

@@ -22,7 +22,6 @@ import argparse
 import dataclasses
 import json
 import logging
-import math
 import signal
 import sys
 import threading
@@ -184,15 +183,10 @@ class ProgressBar:
             sys.stderr.write("\n")
 
 
-def edge_values(g_edges) -> list[float] | None:
-    """The per-angle G next to singular lines as a list, None where the case has none."""
-    values = [float(v) for v in g_edges]
-    return values if values and all(math.isfinite(v) for v in values) else None
-
-
 def cmd_optimise(args) -> int:
     from solver.optimise import optimise
     from solver.output_paths import check_writable, write_all
+    from solver.stratford import reported_edges
     from static_cases import params_to_dict
     from workbench.design import build_design_case, configured_problem
     from workbench.export import export_shape  # moved to workbench/export.py (shared with the viewer)
@@ -269,8 +263,8 @@ def cmd_optimise(args) -> int:
             "G_M_per_angle": last.G_M.tolist(),
             "G_M_live_per_angle": result.G_M_live.tolist(),
             # unconstrained report next to trailing edges and junctions (None: no such panels)
-            "G_edges0_per_angle": edge_values(first.G_edges),
-            "G_edges_per_angle": edge_values(last.G_edges),
+            "G_edges0_per_angle": reported_edges(first.G_edges),
+            "G_edges_per_angle": reported_edges(last.G_edges),
             "protocol": result.protocol,
             "frozen_from": frozen_from,
             "start": args.start,
@@ -298,7 +292,7 @@ def cmd_optimise(args) -> int:
     )
     if len(last.G_M) and len(result.G_M_live):  # no own-parameter G_M after a stop or failure
         print(f"{final_g_m_text(last.G_M, result.G_M_live)} ({result.protocol} protocol)")
-    edges0, edges = edge_values(first.G_edges), edge_values(last.G_edges)
+    edges0, edges = reported_edges(first.G_edges), reported_edges(last.G_edges)
     if edges0 is not None and edges is not None:
         g_crit = problem.stratford.g_crit if problem.stratford is not None else float("inf")
         warn = "; above G_crit: a separation risk this criterion cannot judge" if max(edges) > g_crit else ""

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from solver.stratford import reported_edges
 from workbench.service.run_store import FEASIBILITY_TOL  # a constraint counts as met above −this, as in runs
 from workbench.viewer.number_format import NOISE_FLOOR, fmt_number
 
@@ -53,12 +54,11 @@ def edge_line(state, g_crit: float | None) -> str:
     G_M because potential flow cannot resolve it there (static_cases.singular_edges): shown
     so that the corner is not hidden; empty where the case has no such panels or the state
     has no evaluation (a stored run's iterate)."""
-    ev = getattr(state, "evaluation", None)
-    g_edges = np.asarray(getattr(ev, "G_edges", ()), dtype=float)
-    if not len(g_edges) or not np.all(np.isfinite(g_edges)):
+    g_edges = reported_edges(getattr(getattr(state, "evaluation", None), "G_edges", ()))
+    if g_edges is None:
         return ""
     values = " / ".join(_fmt(g, 3) for g in g_edges)
-    above = g_crit is not None and bool(np.any(g_edges > g_crit))
+    above = g_crit is not None and max(g_edges) > g_crit
     verdict = " ⚠ above G\\_crit: a separation risk this criterion cannot judge" if above else ""
     return (
         f"next to trailing edges and junctions (left out of G\\_M, not mesh-converged): max G {values}"
