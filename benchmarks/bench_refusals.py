@@ -63,7 +63,13 @@ def main() -> None:
         save_stl(sphere_mesh(n_panels=60492, half=False), stl)  # quads split: ~121 k triangles
         cases = {
             f"OBJ with {args.faces} faces on 3 vertices": ["analyse", str(obj)],
-            "STL sphere of ~121 k triangles (dense solve over memory)": ["analyse", str(stl)],
+            # --solver dense: by default a mesh this size takes the fast path and is solved
+            "STL sphere of ~121 k triangles (dense solve over memory)": [
+                "analyse",
+                str(stl),
+                "--solver",
+                "dense",
+            ],
         }
         out = []
         for what, cli in cases.items():
