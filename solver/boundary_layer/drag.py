@@ -55,6 +55,7 @@ from .settings import ViscousSettings, check_positive
 from .strips import StripSet, trace_strips
 from .tracing import triangulate_flow
 from .triangles import mesh_triangles
+from .turbulent import H_AFTER_TRANSITION
 
 logger = logging.getLogger(__name__)
 
@@ -75,6 +76,7 @@ class PanelLayer:
     tau_over_rho: np.ndarray  # ½ Cf Ue² [m²/s²]
     is_crossed: np.ndarray
     form_factor: np.ndarray  # R of the strips through the panel, weighted by their wall shear
+    laminar_share: np.ndarray  # the arc-length share of the panel's samples that is laminar
 
 
 @dataclass(frozen=True, eq=False)
@@ -181,8 +183,11 @@ def estimate_viscous_drag(
     trip_x = np.inf if settings.trip_x_over_l is None else float(x.min() + settings.trip_x_over_l * length)
     solved: dict[int, StripLayer] = {}
 
+    def entry(strip, k: int) -> float:
+        return panel_entry_fraction(mesh, strip.panel_idx[k], strip.points[k - 1], strip.points[k])
+
     def attached(strip) -> np.ndarray:
-        layer = solved[id(strip)] = solve_strip_layer(strip, settings, trip_x)
+        layer = solved[id(strip)] = solve_strip_layer(strip, settings, trip_x, entry)
         return layer.state != SEPARATED
 
     strip_set = trace_strips(mesh, tri, v_inf, max_strips=settings.max_strips, covers=attached, seeds=seeds)
@@ -207,10 +212,12 @@ def estimate_viscous_drag(
         cd_total=float(total),
         s_ref_m2=s_ref,
         reynolds=speed * length / settings.nu_m2_s,
-        laminar_fraction=float(area[panels.state == LAMINAR].sum() / wetted),
+        laminar_fraction=float(area @ panels.laminar_share / wetted),
         separated_fraction=float(area[panels.state == SEPARATED].sum() / wetted),
         is_lower_bound=any(la.separates_early for la in layers),
-        transition_points=_points(layers, "transition_index"),
+        transition_points=np.array(
+            [la.transition_point for la in layers if la.transition_index >= 0]
+        ).reshape(-1, 3),
         separation_points=_points(layers, "separation_index"),
         panels=panels,
         layers=layers,
@@ -277,12 +284,17 @@ def panel_layer(mesh: PanelMesh, layers, strip_set: StripSet, velocity, speed: f
         tau_over_rho=np.where(state == SEPARATED, 0.0, values[3]),
         is_crossed=has,
         form_factor=np.maximum(form_factor, 1.0),
+        laminar_share=values[4],
     )
 
 
 def _panel_sums(layers, n: int, speed: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Arc-length-weighted panel sums of every strip's samples: (7, n) of weight, θ, H, δ*,
-    ½CfUe², laminar, turbulent; (n,) separated; (n,) ½CfUe² R (module docstring)."""
+    ½CfUe², laminar, turbulent; (n,) separated; (n,) ½CfUe² R (module docstring).
+
+    A transition or the layer's end inside a step splits it (:func:`_split_steps`), so the
+    sums move continuously as those points move along the strip.
+    """
     sums = np.zeros((7, n))
     if not layers:
         return sums, np.zeros(n), np.zeros(n)
@@ -292,29 +304,127 @@ def _panel_sums(layers, n: int, speed: float) -> tuple[np.ndarray, np.ndarray, n
 
     s = joined(lambda la: la.strip.arc_length)
     first = np.zeros(len(s), dtype=bool)
-    first[np.cumsum([0] + [la.strip.n_samples for la in layers[:-1]])] = True
+    starts = np.cumsum([0] + [la.strip.n_samples for la in layers[:-1]])
+    first[starts] = True
     ds = np.where(first[1:], 0.0, np.diff(s))  # no step from one strip to the next
     w = np.zeros(len(s))
     w[:-1] += 0.5 * ds
     w[1:] += 0.5 * ds
     state = joined(lambda la: la.state)
-    # Past its separation a strip no longer follows a boundary layer: its samples mark a
-    # panel separated only where no attached layer crosses it (a junction's horseshoe
-    # separation must not take the attached fin behind it along).
-    w = np.where(state == SEPARATED, SEPARATED_WEIGHT * w, w)
     p = joined(lambda la: la.strip.panel_idx)
     ue = joined(lambda la: la.strip.speeds)
     theta = joined(lambda la: la.theta)
     shape = joined(lambda la: la.shape_factor)
     shear = 0.5 * joined(lambda la: la.cf) * ue * ue
+    form = joined(lambda la: tube_form_factors(la, speed))
+    extra = _split_steps(layers, starts, s, w, p, theta, shape, shear, state, form)
+    if extra is not None:
+        p, w, theta, shape, shear, state, form = (
+            np.concatenate([a, b]) for a, b in zip((p, w, theta, shape, shear, state, form), extra)
+        )
+    # Past its separation a strip no longer follows a boundary layer: its samples mark a
+    # panel separated only where no attached layer crosses it (a junction's horseshoe
+    # separation must not take the attached fin behind it along).
+    w = np.where(state == SEPARATED, SEPARATED_WEIGHT * w, w)
     for row, values in enumerate(
         (np.ones_like(w), theta, shape, shape * theta, shear, state == LAMINAR, state == TURBULENT)
     ):
         sums[row] = np.bincount(p, weights=w * values, minlength=n)
     separated = np.bincount(p, weights=w * (state == SEPARATED), minlength=n).astype(float)
-    form = joined(lambda la: tube_form_factors(la, speed))
     shear_r = np.bincount(p, weights=w * shear * form, minlength=n).astype(float)
     return sums, separated, shear_r
+
+
+def _split_steps(layers, starts, s, w, p, theta, shape, shear, state, form):
+    """Samples that take the place of the steps a transition or the layer's end lies inside.
+
+    A step contributes to its two end samples half its length each (the trapezoid rule: each
+    sample's value over the half of the step next to it, that half in the sample's panel).
+    A transition at s_tr inside a step adds the laminar and the turbulent layer there as two
+    more samples; the step is then laminar from its first sample to s_tr and turbulent from
+    s_tr to its last. Where the layer leaves the surface at s_c inside a step, the layer there
+    is one more sample, attached, and the stretch after s_c is the separated sample's. Each
+    sample holds its value over the half of its stretch next to it, counted in the panel of
+    the step's first sample before the step's middle and in that of its last beyond, so the
+    panel sums move continuously as s_tr or s_c moves, across the step's ends too. The ends'
+    own half-steps are taken from ``w`` (in place). Returns arrays of (panel, weight, θ, H,
+    ½CfUe², state, R), or None without such a step.
+    """
+    rows: list = []
+
+    def sample(g):
+        return (theta[g], shape[g], shear[g], state[g], form[g])
+
+    def split(g, pieces):
+        """Step g − 1 → g as (start, end, values) stretches (each one sample's)."""
+        middle = 0.5 * (s[g - 1] + s[g])
+        w[g - 1] -= 0.5 * (s[g] - s[g - 1])
+        w[g] -= 0.5 * (s[g] - s[g - 1])
+        for a, b, values in pieces:
+            rows.append((p[g - 1], max(0.0, min(b, middle) - a), *values))
+            rows.append((p[g], max(0.0, b - max(a, middle)), *values))
+
+    for la, start in zip(layers, starts):
+        i, f = la.transition_index, la.transition_fraction
+        if i >= 1 and np.isfinite(f):
+            g = start + i
+            s0, s1 = s[g - 1], s[g]
+            s_tr = s0 + f * (s1 - s0)
+            _, _, th, h_lam, tau_lam, tau_turb = la.at_transition
+            split(
+                g,
+                (
+                    (s0, 0.5 * (s0 + s_tr), sample(g - 1)),
+                    (0.5 * (s0 + s_tr), s_tr, (th, h_lam, tau_lam, LAMINAR, form[g - 1])),
+                    (s_tr, 0.5 * (s_tr + s1), (th, H_AFTER_TRANSITION, tau_turb, TURBULENT, form[g])),
+                    (0.5 * (s_tr + s1), s1, sample(g)),
+                ),
+            )
+        j = la.separation_index
+        if j >= 1 and j != i and np.isfinite(la.at_end[0]):
+            g = start + j
+            s0, s_c, s1 = s[g - 1], la.at_end[1], s[g]
+            _, _, th, h_c, shear_c, _, _ = la.at_end
+            split(
+                g,
+                (
+                    (s0, 0.5 * (s0 + s_c), sample(g - 1)),
+                    (0.5 * (s0 + s_c), s_c, (th, h_c, shear_c, state[g - 1], form[g - 1])),
+                    (s_c, s1, sample(g)),
+                ),
+            )
+    if not rows:
+        return None
+    cols = list(zip(*rows))
+    return (
+        np.array(cols[0], dtype=p.dtype),
+        *(np.array(c, dtype=float) for c in cols[1:5]),
+        np.array(cols[5], dtype=np.int8),
+        np.array(cols[6], dtype=float),
+    )
+
+
+def panel_entry_fraction(mesh: PanelMesh, panel: int, p0: np.ndarray, p1: np.ndarray) -> float:
+    """Where in [0, 1] the step p0 → p1 enters ``panel`` (0 when p0 lies in it already): the
+    entry of the segment into the panel's outline in its plane (Cyrus–Beck), which moves
+    continuously with the step."""
+    n_corners = 3 if mesh.is_triangle[panel] else 4
+    corners = mesh.corners[panel][:n_corners]
+    frame = mesh.frames[panel]
+    uv = (corners - corners[0]) @ frame[:2].T
+    a, b = (np.asarray(p0) - corners[0]) @ frame[:2].T, (np.asarray(p1) - corners[0]) @ frame[:2].T
+    edges = np.roll(uv, -1, axis=0) - uv
+    inward = np.stack([-edges[:, 1], edges[:, 0]], axis=1)
+    signed_area = np.sum(uv[:, 0] * np.roll(uv[:, 1], -1) - np.roll(uv[:, 0], -1) * uv[:, 1])
+    if signed_area < 0:
+        inward = -inward
+    # the entry is the last crossing into an edge's inner half-plane; exits are not looked
+    # at, so a sample just outside a curved panel's plane outline still gets a nearby point
+    num = np.einsum("ij,ij->i", inward, a - uv)  # >= 0: p0 inside that edge's half-plane
+    den = inward @ (b - a)
+    entering = den > 0.0
+    t_in = float(np.max(-num[entering] / den[entering], initial=0.0))
+    return min(max(t_in, 0.0), 1.0)
 
 
 def tube_form_factors(layer: StripLayer, speed: float) -> np.ndarray:
@@ -337,20 +447,49 @@ def tube_form_factors(layer: StripLayer, speed: float) -> np.ndarray:
         layer.separation_index,
         layer.end_index,
         speed,
+        layer.transition_index,
+        layer.at_transition,
+        layer.at_end,
         out,
     )
     return out
 
 
 @numba.njit(cache=True)
-def _tube_form_factors(s, ue, h, cf, theta, shape, state, separation_index, end_index, speed, out):
+def _tube_form_factors(
+    s,
+    ue,
+    h,
+    cf,
+    theta,
+    shape,
+    state,
+    separation_index,
+    end_index,
+    speed,
+    transition_index,
+    at_transition,
+    at_end,
+    out,
+):
     n = len(s)
     friction = np.empty(n)  # ∫ ½ Cf Ue² h ds from the strip's start (trapezoidal)
     deficit = np.empty(n)  # U² θ∞ h = θ Ue² (Ue/U)^((H+1)/2) h
     shear_prev = 0.0
+    f = at_transition[0]
     for i in range(n):
         shear = 0.5 * cf[i] * ue[i] * ue[i] * h[i]
-        friction[i] = 0.0 if i == 0 else friction[i - 1] + 0.5 * (shear + shear_prev) * (s[i] - s[i - 1])
+        if i == 0:
+            friction[i] = 0.0
+        elif i == transition_index and np.isfinite(f):
+            # the step holds the transition: laminar, then turbulent trapezoid (as _panel_sums)
+            h_tr = h[i - 1] + f * (h[i] - h[i - 1])
+            step = s[i] - s[i - 1]
+            laminar = 0.5 * (shear_prev + at_transition[4] * h_tr) * f * step
+            turbulent = 0.5 * (at_transition[5] * h_tr + shear) * (1.0 - f) * step
+            friction[i] = friction[i - 1] + laminar + turbulent
+        else:
+            friction[i] = friction[i - 1] + 0.5 * (shear + shear_prev) * (s[i] - s[i - 1])
         shear_prev = shear
         deficit[i] = theta[i] * ue[i] * ue[i] * (ue[i] / speed) ** (0.5 * (shape[i] + 1.0)) * h[i]
         out[i] = 1.0
@@ -364,11 +503,19 @@ def _tube_form_factors(s, ue, h, cf, theta, shape, state, separation_index, end_
             if state[i] != SEPARATED:
                 e = i
         if e >= 0:
+            end_friction, end_deficit = friction[e], deficit[e]
             if a <= separation_index < b:
                 e = min(e, end_index)
-            tube_friction = friction[e] - friction[a]
+                end_friction, end_deficit = friction[e], deficit[e]
+                if np.isfinite(at_end[0]) and e + 1 == separation_index and e + 1 != transition_index:
+                    # the layer leaves the surface inside the step after e (march.END_FIELDS)
+                    th_c, h_c, shear_c, ue_c, spread_c = at_end[2], at_end[3], at_end[4], at_end[5], at_end[6]
+                    shear_e = 0.5 * cf[e] * ue[e] * ue[e] * h[e]
+                    end_friction += 0.5 * (shear_e + shear_c * spread_c) * (at_end[1] - s[e])
+                    end_deficit = th_c * ue_c * ue_c * (ue_c / speed) ** (0.5 * (h_c + 1.0)) * spread_c
+            tube_friction = end_friction - friction[a]
             if tube_friction > 0.0:
-                r = max(1.0, (deficit[e] - deficit[a]) / tube_friction)
+                r = max(1.0, (end_deficit - deficit[a]) / tube_friction)
                 for i in range(a, b):
                     out[i] = r
         a = b

@@ -25,7 +25,7 @@ stretch of surface the spreading is far weaker, and a laminar layer is never res
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numba
 import numpy as np
@@ -65,6 +65,44 @@ def _transition_here(i, s, ue, theta, re_x, n_amp, x, mode, n_crit, trip_s, trip
 
 
 @numba.njit(cache=True)
+def _michel_margin(ue, theta, s, nu):
+    """Re_θ − Re_θ,tr(Re_x) of Michel's criterion (≥ 0: transition), −inf before any run."""
+    re_x = ue * s / nu
+    if re_x <= 0.0 or theta <= 0.0:
+        return -np.inf
+    return ue * theta / nu - michel_re_theta(re_x)
+
+
+@numba.njit(cache=True)
+def _crossing(before, after, level):
+    """Where in [0, 1] a quantity linear from ``before`` to ``after`` crosses ``level``
+    (clipped; 1 when it does not change or was not finite before)."""
+    if not np.isfinite(before) or before == after:
+        return 1.0
+    return min(max((level - before) / (after - before), 0.0), 1.0)
+
+
+@numba.njit(cache=True)
+def _transition_fraction(
+    why, i, s, x, trip_s, trip_x, lam_prev, lam, lambda_sep, g_prev, g, amp_prev, amp, n_crit
+):
+    """The laminar share f of the step from sample i − 1 to i, by the criterion that fired:
+    the criterion's quantity interpolated linearly along the step (module docstring)."""
+    if why == BY_TRIP:
+        f = 1.0
+        if s[i] >= trip_s:
+            f = min(f, _crossing(s[i - 1], s[i], trip_s))
+        if x[i] >= trip_x:
+            f = min(f, _crossing(x[i - 1], x[i], trip_x))
+        return f
+    if why == BY_LAMINAR_SEPARATION:
+        return _crossing(lam_prev, lam, lambda_sep)
+    if why == BY_MICHEL:
+        return _crossing(g_prev, g, 0.0)
+    return _crossing(amp_prev, amp, n_crit)
+
+
+@numba.njit(cache=True)
 def _restarts_here(th, ue, due, div, width, nu):
     """θ² of a fresh layer where the strip crosses an attachment line, or −1 (module docstring)."""
     rate = 4.0 * due + 2.0 * div
@@ -72,6 +110,53 @@ def _restarts_here(th, ue, due, div, width, nu):
         return -1.0
     theta2 = THWAITES_A * nu / rate
     return theta2 if theta2 < (ATTACHMENT_THINNING * th) ** 2 else -1.0
+
+
+#: what :func:`march_layer` records at the transition point (``at_transition``)
+TRANSITION_FIELDS = ("fraction", "arc_length", "theta", "shape_laminar", "shear_laminar", "shear_turbulent")
+
+#: what :func:`solve_strip_layer` records where the layer leaves the surface (``at_end``)
+END_FIELDS = ("fraction", "arc_length", "theta", "shape", "shear", "speed", "spreading")
+
+
+def _layer_between(strip: Strip, theta, shape, i: int, f: float, shear: float) -> tuple:
+    """END_FIELDS at the fraction f of the step from sample i − 1 to i (linear in each field)."""
+
+    def at(values) -> float:
+        return float(values[i - 1] + f * (values[i] - values[i - 1]))
+
+    return (f, at(strip.arc_length), at(theta), at(shape), shear, at(strip.speeds), at(strip.spreading))
+
+
+@numba.njit(cache=True)
+def _turbulent_from(f, i, th_prev, th, lam_prev, lam, s, ue, due, div, nu, at_transition):
+    """(θ, θ H1) at sample i of a turbulent layer that started at the fraction f of the step
+    from sample i − 1 (the laminar layer interpolated to that point: θ continuous, H = 1.4),
+    and the layer at that point in ``at_transition`` (TRANSITION_FIELDS)."""
+    ds = s[i] - s[i - 1]
+    th_tr = th_prev + f * (th - th_prev) if np.isfinite(lam_prev) else th
+    lam_tr = lam_prev + f * (lam - lam_prev) if np.isfinite(lam_prev) else lam
+    ue_tr = ue[i - 1] + f * (ue[i] - ue[i - 1])
+    due_tr = due[i - 1] + f * (due[i] - due[i - 1])
+    div_tr = div[i - 1] + f * (div[i] - div[i - 1])
+    at_transition[0] = f
+    at_transition[1] = s[i - 1] + f * ds
+    at_transition[2] = th_tr
+    at_transition[3] = thwaites_shape_factor(lam_tr)
+    at_transition[4] = nu * thwaites_shear(lam_tr) * ue_tr / th_tr if th_tr > 0.0 else 0.0  # ½ Cf Ue²
+    at_transition[5] = 0.5 * ludwieg_tillmann(H_AFTER_TRANSITION, ue_tr * th_tr / nu) * ue_tr * ue_tr
+    return head_step(
+        th_tr,
+        th_tr * head_h1(H_AFTER_TRANSITION),
+        ue_tr,
+        ue[i],
+        due_tr,
+        due[i],
+        div_tr / ue_tr,
+        div[i] / ue[i],
+        (1.0 - f) * ds,
+        nu,
+    )
 
 
 @numba.njit(cache=True)
@@ -95,6 +180,8 @@ def march_layer(
     cf,
     state,
     amplification,
+    at_transition,
+    at_separation,
 ):
     """Integrate the layer along one strip.
 
@@ -106,6 +193,9 @@ def march_layer(
     attachment point; mode MODE_MICHEL or MODE_EN; n_crit; trip_s [m] and trip_x [m]
     (inf: none); lambda_sep; h_sep.
     theta, shape, cf, amplification (n,) float and state (n,) int8: filled.
+    at_transition (TRANSITION_FIELDS,) float: filled with the layer at its transition point
+    (``TRANSITION_FIELDS``; NaN without a transition); at_separation (1,) float: filled
+    with H at the first separated sample before it is clipped to h_sep (NaN: none).
 
     Returns
     -------
@@ -118,6 +208,9 @@ def march_layer(
     th, y = np.sqrt(theta2), 0.0
     i_tr, reason, i_sep, restarts = -1, NO_TRANSITION, -1, 0
     rate_prev, n_amp = 0.0, 0.0
+    lam_prev, g_prev, amp_prev, th_prev = np.nan, -np.inf, 0.0, 0.0
+    at_transition[:] = np.nan
+    at_separation[:] = np.nan
     for i in range(n):
         ds = s[i] - s[i - 1] if i > 0 else 0.0
         if i > 0 and now == LAMINAR:
@@ -132,6 +225,9 @@ def march_layer(
             if fresh > 0.0:
                 now, theta2, th, n_amp, rate_prev = LAMINAR, fresh, np.sqrt(fresh), 0.0, 0.0
                 i_tr, reason, i_sep = -1, NO_TRANSITION, -1
+                lam_prev, g_prev, amp_prev = np.nan, -np.inf, 0.0
+                at_transition[:] = np.nan
+                at_separation[:] = np.nan
                 restarts += 1
         if now == LAMINAR:
             lam = theta2 * due[i] / nu
@@ -160,11 +256,35 @@ def march_layer(
                     lambda_sep,
                     nu,
                 )
+                g = _michel_margin(ue[i], th, s[i], nu)
                 if why != NO_TRANSITION:
+                    f = _transition_fraction(
+                        why,
+                        i,
+                        s,
+                        x,
+                        trip_s,
+                        trip_x,
+                        lam_prev,
+                        lam,
+                        lambda_sep,
+                        g_prev,
+                        g,
+                        amp_prev,
+                        n_amp,
+                        n_crit,
+                    )
                     now, i_tr, reason = TURBULENT, i, why
-                    y = th * head_h1(H_AFTER_TRANSITION)
-                    shape[i], state[i] = H_AFTER_TRANSITION, TURBULENT
-                    cf[i] = ludwieg_tillmann(H_AFTER_TRANSITION, ue[i] * th / nu)
+                    th, y = _turbulent_from(
+                        f, i, th_prev, th, lam_prev, lam, s, ue, due, div, nu, at_transition
+                    )
+                    h = head_h_of_h1(y / th)
+                    theta[i], shape[i], state[i] = th, h, TURBULENT
+                    cf[i] = ludwieg_tillmann(h, ue[i] * th / nu)
+                    continue
+                lam_prev, g_prev, amp_prev, th_prev = lam, g, n_amp, th
+            else:
+                lam_prev, th_prev = lam, th
             continue
         amplification[i] = n_amp
         theta[i] = th
@@ -172,6 +292,7 @@ def march_layer(
             h = head_h_of_h1(y / th)
             if h >= h_sep:
                 now, i_sep = SEPARATED, i
+                at_separation[0] = h
             else:
                 shape[i], cf[i], state[i] = h, ludwieg_tillmann(h, ue[i] * th / nu), TURBULENT
         if now == SEPARATED:
@@ -198,6 +319,13 @@ class StripLayer:
     separation_index : int, first separated sample (turbulent separation), or −1
     n_restarts : int, fresh layers started at attachment lines (module docstring); the
         indices above belong to the last one
+    at_end : (len(END_FIELDS),) float, the layer where it leaves the surface inside the step
+        before ``separation_index`` (NaN where it does not): the attached share of that step,
+        s, θ, H, ½ Cf Ue², Ue and the spreading h there (:func:`solve_strip_layer`)
+    at_transition : (len(TRANSITION_FIELDS),) float, the layer at the transition point inside
+        the step before ``transition_index`` (NaN without one): the laminar share of that
+        step, s, θ, the laminar H and the wall shear over density ½ Cf Ue² of the laminar and
+        of the turbulent layer there
     separates_at_end : the separation lies in the strip's last panel or in the closing stretch
         before its rear stagnation point (module docstring: the body's end, not an early one)
     """
@@ -213,6 +341,8 @@ class StripLayer:
     separation_index: int
     n_restarts: int = 0
     separates_at_end: bool = False
+    at_transition: np.ndarray = field(default_factory=lambda: np.full(len(TRANSITION_FIELDS), np.nan))
+    at_end: np.ndarray = field(default_factory=lambda: np.full(len(END_FIELDS), np.nan))
 
     @property
     def end_index(self) -> int:
@@ -224,17 +354,49 @@ class StripLayer:
         """The layer separates before the strip ends (its drag share is then a lower bound)."""
         return self.separation_index >= 0 and not self.separates_at_end
 
+    @property
+    def transition_fraction(self) -> float:
+        """The laminar share of the step that ends at ``transition_index`` (NaN: none)."""
+        return float(self.at_transition[0])
+
+    @property
+    def transition_point(self) -> np.ndarray | None:
+        """(3,) [m]: where the layer becomes turbulent, inside the step before
+        ``transition_index`` (None without a transition)."""
+        i, f = self.transition_index, self.transition_fraction
+        if i < 0:
+            return None
+        p = self.strip.points
+        return p[i] if i == 0 or not np.isfinite(f) else p[i - 1] + f * (p[i] - p[i - 1])
+
     def theta_far(self, speed: float) -> float:
-        """Squire–Young: θ∞ = θ (Ue/U)^((H + 5)/2) at the end of the attached layer [m]."""
-        i = self.end_index
-        return float(self.theta[i] * (self.strip.speeds[i] / speed) ** (0.5 * (self.shape_factor[i] + 5.0)))
+        """Squire–Young: θ∞ = θ (Ue/U)^((H + 5)/2) at the end of the attached layer [m]
+        (where it leaves the surface inside a step, ``at_end``, else its last attached sample)."""
+        if np.isfinite(self.at_end[0]):
+            _, _, theta, shape, _, ue, _ = self.at_end
+        else:
+            i = self.end_index
+            theta, shape, ue = self.theta[i], self.shape_factor[i], self.strip.speeds[i]
+        return float(theta * (ue / speed) ** (0.5 * (shape + 5.0)))
 
 
-def solve_strip_layer(strip: Strip, settings: ViscousSettings, trip_x: float = np.inf) -> StripLayer:
-    """The layer along ``strip`` (``trip_x`` [m]: the streamwise coordinate of a trip)."""
+def solve_strip_layer(
+    strip: Strip, settings: ViscousSettings, trip_x: float = np.inf, entry_fraction=None
+) -> StripLayer:
+    """The layer along ``strip`` (``trip_x`` [m]: the streamwise coordinate of a trip).
+
+    ``entry_fraction(strip, k)``: where in [0, 1] along the step from sample k − 1 to k the
+    strip enters the panel of its sample k (None: at k). Where the layer leaves the surface
+    inside a step, the point is located there and the layer interpolated to it (``at_end``),
+    so the drag moves continuously with it: a turbulent separation where H, linear along
+    the step, reaches h_sep; the rear-stagnation rule's separation where the strip enters the
+    last panel.
+    """
     n = strip.n_samples
     theta, shape, cf, amp = (np.zeros(n) for _ in range(4))
     state = np.zeros(n, dtype=np.int8)
+    at_transition = np.empty(len(TRANSITION_FIELDS))
+    at_separation = np.empty(1)
     trip_s = np.inf if settings.trip_arc_length_m is None else settings.trip_arc_length_m
     mode = MODE_EN if settings.transition == "en" else MODE_MICHEL
     i_tr, reason, i_sep, restarts = march_layer(
@@ -257,17 +419,30 @@ def solve_strip_layer(strip: Strip, settings: ViscousSettings, trip_x: float = n
         cf,
         state,
         amp,
+        at_transition,
+        at_separation,
     )
     last = strip.panel_idx
     k = n - 1  # the first sample of the strip's last panel
     while k > 1 and last[k - 1] == last[-1]:
         k -= 1
+    at_end = np.full(len(END_FIELDS), np.nan)
     if strip.end_reason == "stagnation" and i_sep < 0 and n > 2:
         # No layer reaches a rear stagnation point attached: it separates in the last panel.
+        f = 1.0 if entry_fraction is None else float(entry_fraction(strip, k))
+        shear = 0.5 * cf[k - 1 : k + 1] * strip.speeds[k - 1 : k + 1] ** 2
+        at_end[:] = _layer_between(strip, theta, shape, k, f, shear[0] + f * (shear[1] - shear[0]))
         state[k:], cf[k:], i_sep = SEPARATED, 0.0, k
+    elif i_sep > 0 and np.isfinite(at_separation[0]):
+        f = _crossing(shape[i_sep - 1], at_separation[0], settings.h_separation)
+        ue = strip.speeds[i_sep - 1] + f * (strip.speeds[i_sep] - strip.speeds[i_sep - 1])
+        th = theta[i_sep - 1] + f * (theta[i_sep] - theta[i_sep - 1])
+        shear = 0.5 * ludwieg_tillmann(settings.h_separation, ue * th / settings.nu_m2_s) * ue * ue
+        at_end[:] = _layer_between(strip, theta, shape, i_sep, f, shear)
+        at_end[3] = settings.h_separation
     x = strip.streamwise
     closing = x[-1] - settings.tail_fraction * (x[-1] - x[0])
-    at_end = n > 2 and (
+    ends_there = n > 2 and (
         i_sep >= k or (strip.end_reason == "stagnation" and i_sep >= 0 and x[i_sep] >= closing)
     )
     return StripLayer(
@@ -281,5 +456,7 @@ def solve_strip_layer(strip: Strip, settings: ViscousSettings, trip_x: float = n
         TRANSITION_REASONS[reason],
         int(i_sep),
         int(restarts),
+        ends_there,
+        at_transition,
         at_end,
     )
