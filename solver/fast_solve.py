@@ -11,10 +11,21 @@ never formed: A_off μ is the FMM sum of the quadrature dipoles of every panel a
 equals the dense one up to the far-field error); W (N, G) holds the exact wake columns, one per
 distinct (upper, lower) trailing-edge pair, and F (G, N) the Kutta fold (+1 upper, −1 lower).
 
-GMRES (scipy) solves it, left-preconditioned by an incomplete LU of the near field (the exact
-near entries within ``PRECONDITIONER_RADIUS`` diameters, the diagonal, and the folded wake
-entries at those positions). The transposed system (for the adjoint) is solved the same way
-with Aᵀ (the FMM with sources and targets swapped) and the transposed incomplete factors.
+GMRES (scipy) solves it, left-preconditioned by ``SMOOTHING_STEPS`` + 1 steps of a Richardson
+iteration on the near operator N = (exact near entries) + diag(d) + W F, each step solved
+with an incomplete LU of its close part (the exact entries within ``PRECONDITIONER_RADIUS``
+diameters, the diagonal, and the folded wake entries at those positions):
+
+    y₀ = ILU⁻¹ r,    y_{m+1} = y_m + ILU⁻¹ (r − N y_m),
+
+a fixed linear map of r (so plain GMRES applies). The incomplete LU alone misses the coupling
+between panels a few diameters apart, which a thin wing has across its thickness: on a
+10 000-panel wing the iterations fell from 24 to 11 with three smoothing steps (to 15 with a
+preconditioner radius of 4, at 4x the incomplete factors), while a smoothing step costs a
+sparse product over the near pairs (single precision) and two triangular solves, against the
+FMM sum of an iteration (~1/30 of it). The transposed system (for the adjoint) is solved the
+same way with Aᵀ (the FMM with sources and targets swapped), Nᵀ and the transposed incomplete
+factors.
 
 Tolerance. The surface fit turns the potential into velocities by least squares over the
 neighbours at spacing h (docs/theory.md section 6), so a potential error δΦ without smoothness
@@ -55,6 +66,8 @@ MAX_REFINEMENTS = 3
 #: Incomplete LU: entries below this fraction of their column are dropped; fill kept per entry.
 ILU_DROP_TOL = 1e-5
 ILU_FILL_FACTOR = 4.0
+#: Richardson steps on the near operator after the incomplete-LU solve (module docstring).
+SMOOTHING_STEPS = 3
 
 
 def solve_tolerance(mesh: PanelMesh) -> float:
@@ -123,6 +136,19 @@ class FastOperator:
         out += self.diagonal * lam
         if self.wake_fold is not None:
             out += (self.wake_fold.T @ (self.wake_columns.T @ lam.T)).T
+        return out
+
+    def apply_near(self, y: np.ndarray, trans: bool = False) -> np.ndarray:
+        """N y (or Nᵀ y) for y (N,) or (N, k): the exact near pairs (single precision), the
+        diagonal and the wake; the operator the preconditioner smooths with."""
+        near = self.near.near_exact.T if trans else self.near.near_exact
+        out = (near @ y.astype(np.float32)).astype(float)
+        out += self.diagonal[:, None] * y if y.ndim == 2 else self.diagonal * y
+        if self.wake_fold is not None:
+            if trans:
+                out += self.wake_fold.T @ (self.wake_columns.T @ y)
+            else:
+                out += self.wake_columns @ (self.wake_fold @ y)
         return out
 
     # --- the near-field matrix for the preconditioner ---------------------------------------
@@ -254,9 +280,15 @@ class FastSystem:
             self.stats.matvecs += 1
             return product(v.T).T
 
+        def smoothed(r):
+            y = self._ilu.solve(r, precondition)
+            for _ in range(SMOOTHING_STEPS):
+                y += self._ilu.solve(r - self.operator.apply_near(y, trans), precondition)
+            return y
+
         x, iterations, left = stacked_gmres(
             apply,
-            lambda v: self._ilu.solve(v, precondition),
+            smoothed,
             b,
             rtol,
             restart=RESTART,

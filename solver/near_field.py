@@ -43,6 +43,8 @@ from .mesh import PanelMesh
 NEAR_RADIUS = 8.0
 #: Pairs processed at once (bounds the temporaries to a few hundred MB).
 PAIRS_PER_BLOCK = 4_000_000
+#: Targets of the first block, which measures the pairs per target for the others.
+FIRST_BLOCK_TARGETS = 512
 
 
 @dataclass(frozen=True, eq=False)
@@ -53,12 +55,17 @@ class NearField:
     ----------
     correction : CSR (N, N), exact − quadrature value of every near pair, images summed
     close_exact : CSR (N, N), exact values of the pairs closer than ``close_radius``
-        (off the diagonal; the preconditioner's pattern)
+        (off the diagonal; the incomplete factorisation's pattern)
+    near_exact : CSR (N, N) float32, exact value of every near pair, images summed, on the
+        index arrays of ``correction`` (shared, not copied): the near operator the
+        preconditioner smooths with (:class:`solver.fast_solve.FastSystem`); single precision
+        because it only preconditions
     n_pairs : int, near (target, panel, image) triples
     """
 
     correction: scipy.sparse.csr_matrix
     close_exact: scipy.sparse.csr_matrix
+    near_exact: scipy.sparse.csr_matrix
     n_pairs: int
 
 
@@ -112,11 +119,16 @@ def build_near_field(
         np.ascontiguousarray(dipoles.points),
         np.ascontiguousarray(dipoles.dipoles),
     )
-    correction, close, n_pairs = [], [], 0
-    per_target = 0.5 * math.pi * radius**2 * len(signs)  # a first guess, updated as blocks go
+    correction, close, near_exact, n_pairs = [], [], [], 0
+    # Pairs per target, updated as blocks go. The first block is small because a guess from
+    # the area within the radius is far off for elongated panels (a wing's spanwise strips have
+    # 9x as many pairs): sized by it, the first block took in every pair of a 40 000-panel wing
+    # at once, 3.3 GB of temporaries for a result of 0.5 GB.
+    per_target = 0.5 * math.pi * radius**2 * len(signs)
     start = 0
     while start < n:
-        stop = min(n, start + max(256, int(PAIRS_PER_BLOCK / per_target)))
+        size = FIRST_BLOCK_TARGETS if start == 0 else max(256, int(PAIRS_PER_BLOCK / per_target))
+        stop = min(n, start + size)
         block = np.arange(start, stop)
         rows, cols, imgs, ratio = [], [], [], []
         for s, sign in enumerate(signs):
@@ -141,6 +153,12 @@ def build_near_field(
         correction.append(
             scipy.sparse.csr_matrix((exact - quad, (r_all - start, c_all)), shape=(len(block), n))
         )
+        # the same (row, column) list gives the same pattern, duplicates summed alike
+        near_exact.append(
+            scipy.sparse.csr_matrix((exact, (r_all - start, c_all)), shape=(len(block), n)).data.astype(
+                np.float32
+            )
+        )
         c_keep = q_all < close_radius
         close.append(
             scipy.sparse.csr_matrix(
@@ -150,9 +168,13 @@ def build_near_field(
         n_pairs += len(r_all)
         per_target = max(1.0, len(r_all) / len(block))
         start = stop
+    stacked = scipy.sparse.vstack(correction, format="csr")
     return NearField(
-        correction=scipy.sparse.vstack(correction, format="csr"),
+        correction=stacked,
         close_exact=scipy.sparse.vstack(close, format="csr"),
+        near_exact=scipy.sparse.csr_matrix(
+            (np.concatenate(near_exact), stacked.indices, stacked.indptr), shape=stacked.shape, copy=False
+        ),
         n_pairs=n_pairs,
     )
 

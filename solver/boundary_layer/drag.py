@@ -24,14 +24,16 @@ below the friction only where a layer ends accelerating, Ue > U, which is no end
 
 Where the tube's layer ends:
 - at a trailing edge or an open edge: its last sample;
-- at a rear stagnation point (a closing body, a knife-edge tail in a symmetry plane): the
-  last sample before the panel holding that point, where the inviscid speed collapses; that
-  panel is marked separated, and the body is taken to end there (no lower bound);
+- at a rear stagnation point (a closing body, a knife-edge tail in a symmetry plane): where
+  the strip enters the panel holding that point (:func:`panel_entry_fraction`), where the
+  inviscid speed collapses; that panel is marked separated, and the body is taken to end
+  there (no lower bound);
 - in the last panel of a strip that ends at a trailing edge, a separation is the inviscid
   trailing edge's (its stagnation is relieved by the displacement the panel method lacks):
   Squire–Young just before it, not a lower bound;
-- separating earlier: at the separation line, with the separated region's pressure drag
-  missing, so the total is a lower bound (``is_lower_bound``, "≥" in tables and the viewer).
+- separating earlier: at the separation point (located inside its step), with the separated
+  region's pressure drag missing, so the total is a lower bound (``is_lower_bound``, "≥" in
+  tables and the viewer).
 A strip restarted at an attachment line (a junction, :mod:`.march`) is two tubes: the first
 ends where the second begins.
 
@@ -88,7 +90,9 @@ class ViscousResult:
     cd_friction, cd_form, cd_total : float, on ``s_ref_m2`` (whole body)
     s_ref_m2 : float [m²]
     reynolds : float, U L / ν with L the body's length along the freestream
-    laminar_fraction, separated_fraction : float, shares of the wetted area
+    laminar_fraction : float, share of the wetted area: Σ area × the laminar share of each
+        panel's samples (continuous in the shape, unlike a count of laminar panels)
+    separated_fraction : float, share of the wetted area in panels whose state is separated
     is_lower_bound : bool, some layer separates before the body ends (module docstring)
     transition_points, separation_points : (k, 3) float [m], one per strip that has one
     panels : PanelLayer

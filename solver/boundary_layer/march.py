@@ -4,7 +4,12 @@ Laminar (Thwaites, :mod:`.laminar`) until the first of: the trip, laminar separa
 (λ < λ_sep: a separation bubble forces transition), or the transition criterion (Michel's,
 or the e^N envelope reaching N_crit, :mod:`.transition`); then turbulent (Head,
 :mod:`.turbulent`) with θ continuous and H = 1.4, until H exceeds H_sep (turbulent
-separation) or the strip ends. Samples after a turbulent separation are marked separated,
+separation) or the strip ends. The transition is located inside the step of samples where
+it fires (the criterion's quantity interpolated linearly along the step) and the turbulent
+layer starts there; the separation likewise (``at_end``). Placed at the sample instead, it
+lags by up to a step: the drag then jumps as it moves by a sample, and the fairing's total
+came out 2.2 % low at the default spacing (docs/boundary_layer.md, "Continuity").
+Samples after a turbulent separation are marked separated,
 and so are the samples in the last panel of a strip that ends at a rear stagnation point
 with its layer still attached: no layer reaches that point attached, and the momentum
 deficit is counted where the separated panel begins (:mod:`.drag`). A separation inside the
