@@ -77,3 +77,19 @@ def test_a_step_enters_a_panel_where_it_crosses_its_outline():
         square, 0, np.array([-1.0, 0.2, 0]), np.array([0.5, 0.8, 0])
     ) == pytest.approx(2 / 3)
     assert panel_entry_fraction(square, 0, np.array([0.2, 0.5, 0]), np.array([0.6, 0.5, 0])) == 0.0
+
+
+@pytest.mark.parametrize("name", ["hpv_fairing", "wing_fuselage", "bulb_keel"])
+def test_form_drag_of_the_built_in_originals_is_a_share_of_their_friction(name):
+    """Streamlined bodies have form factors of 1.05-1.4 (Hoerner, Fluid-Dynamic Drag, ch. 6), so
+    the form drag is below half the friction at every design angle. It guards the located end
+    of a layer: Head's θ at a sample past a sharp separation (the keel at 4° leeway) is ten
+    orders of magnitude off, and interpolating towards it once made the keel's CD_form 1009."""
+    case = build_case(name, {})
+    evaluator = Evaluator(case.problem)
+    e = evaluator.evaluate(np.zeros(evaluator.n_design))
+    settings = ViscousSettings(nu_m2_s=case.problem.flow.nu_m2_s)
+    drag, _ = layers_of_evaluation(e, settings.nu_m2_s, case.s_ref_m2, case.body_symmetry, settings, None)
+    for d in drag:
+        assert np.isfinite(d.cd_total)
+        assert 0.0 <= d.cd_form < 0.5 * d.cd_friction

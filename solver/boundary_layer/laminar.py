@@ -40,11 +40,16 @@ LAMBDA_SEPARATION = -0.09
 
 @numba.njit(cache=True)
 def thwaites_shear(lam):
-    """l(λ) = τ_w θ / (μ Ue), Cebeci–Bradshaw fit (λ clipped to [−0.1, 0.1])."""
+    """l(λ) = τ_w θ / (μ Ue), Cebeci–Bradshaw fit (λ clipped to [−0.1, 0.1]), at least 0.
+
+    The fit crosses zero at λ = −0.0895, just before Thwaites' separation value −0.09, and is
+    −0.0013 there: an attached layer's wall shear is not negative, and a negative one would
+    let the shear-weighted panel means of the form factor divide by a near-cancelled sum.
+    """
     lam = min(max(lam, -0.1), 0.1)
     if lam >= 0.0:
         return 0.22 + 1.57 * lam - 1.8 * lam * lam
-    return 0.22 + 1.402 * lam + 0.018 * lam / (lam + 0.107)
+    return max(0.0, 0.22 + 1.402 * lam + 0.018 * lam / (lam + 0.107))
 
 
 @numba.njit(cache=True)

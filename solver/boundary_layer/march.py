@@ -124,13 +124,24 @@ TRANSITION_FIELDS = ("fraction", "arc_length", "theta", "shape_laminar", "shear_
 END_FIELDS = ("fraction", "arc_length", "theta", "shape", "shear", "speed", "spreading")
 
 
+#: θ at the end of a separating step is taken no larger than this multiple of θ before it
+END_THETA_GROWTH = 2.0
+
+
 def _layer_between(strip: Strip, theta, shape, i: int, f: float, shear: float) -> tuple:
-    """END_FIELDS at the fraction f of the step from sample i − 1 to i (linear in each field)."""
+    """END_FIELDS at the fraction f of the step from sample i − 1 to i (linear in each field).
+
+    θ at sample i is no layer's where the flow separates within the step: Head's equations
+    are integrated through H = h_sep there, and in a sharp deceleration (the keel's junction
+    at 4° leeway: Ue 4.2 → 1.9 m/s over one step) θ grows by ten orders of magnitude. It is
+    capped at END_THETA_GROWTH times θ at sample i − 1 (a step is a third of a panel).
+    """
 
     def at(values) -> float:
         return float(values[i - 1] + f * (values[i] - values[i - 1]))
 
-    return (f, at(strip.arc_length), at(theta), at(shape), shear, at(strip.speeds), at(strip.spreading))
+    th = theta[i - 1] + f * (min(theta[i], END_THETA_GROWTH * theta[i - 1]) - theta[i - 1])
+    return (f, at(strip.arc_length), float(th), at(shape), shear, at(strip.speeds), at(strip.spreading))
 
 
 @numba.njit(cache=True)
@@ -440,11 +451,10 @@ def solve_strip_layer(
         state[k:], cf[k:], i_sep = SEPARATED, 0.0, k
     elif i_sep > 0 and np.isfinite(at_separation[0]):
         f = _crossing(shape[i_sep - 1], at_separation[0], settings.h_separation)
-        ue = strip.speeds[i_sep - 1] + f * (strip.speeds[i_sep] - strip.speeds[i_sep - 1])
-        th = theta[i_sep - 1] + f * (theta[i_sep] - theta[i_sep - 1])
-        shear = 0.5 * ludwieg_tillmann(settings.h_separation, ue * th / settings.nu_m2_s) * ue * ue
-        at_end[:] = _layer_between(strip, theta, shape, i_sep, f, shear)
+        at_end[:] = _layer_between(strip, theta, shape, i_sep, f, 0.0)
         at_end[3] = settings.h_separation
+        ue, th = at_end[5], at_end[2]
+        at_end[4] = 0.5 * ludwieg_tillmann(settings.h_separation, ue * th / settings.nu_m2_s) * ue * ue
     x = strip.streamwise
     closing = x[-1] - settings.tail_fraction * (x[-1] - x[0])
     ends_there = n > 2 and (
