@@ -20,8 +20,9 @@ diameters, the diagonal, and the folded wake entries at those positions):
 
 a fixed linear map of r (so plain GMRES applies). The incomplete LU alone misses the coupling
 between panels a few diameters apart, which a thin wing has across its thickness: on a
-10 000-panel wing the iterations fell from 24 to 11 with three smoothing steps (to 15 with a
-preconditioner radius of 4, at 4x the incomplete factors), while a smoothing step costs a
+10 000-panel wing the iterations fell from 24 to 11 with three smoothing steps and to 9 with
+five (to 15 with a preconditioner radius of 4, at 4x the incomplete factors; eight steps gain
+nothing over five), while a smoothing step costs a
 sparse product over the near pairs (single precision) and two triangular solves, against the
 FMM sum of an iteration (~1/30 of it). The transposed system (for the adjoint) is solved the
 same way with Aᵀ (the FMM with sources and targets swapped), Nᵀ and the transposed incomplete
@@ -67,7 +68,7 @@ MAX_REFINEMENTS = 3
 ILU_DROP_TOL = 1e-5
 ILU_FILL_FACTOR = 4.0
 #: Richardson steps on the near operator after the incomplete-LU solve (module docstring).
-SMOOTHING_STEPS = 3
+SMOOTHING_STEPS = 5
 
 
 def solve_tolerance(mesh: PanelMesh) -> float:

@@ -3,13 +3,16 @@
 Dense path (:func:`solver.flow.solve_flow`): the N × N matrix, factorised in place, and the
 N × W wake block: 8 (N² + N W) bytes over the process's base.
 
-Fast path (:mod:`solver.fast_solve`): per near pair the pair list, its exact and quadrature
-values, the sparse correction and the preconditioner's share with its incomplete factors; per
-FMM point (quadrature sources with their images, and targets) the FMM3D tree and expansions
-(3-4 kB at 1e-6 … 1e-4, measured alone with fmm3dpy 2.1.0); per panel the GMRES Krylov basis
-and the mesh arrays; the exact wake columns. The constants below were fitted to the peak RSS
-of benchmarks/bench_solver.py (spheres of 40 000 and 100 000 panels: 2.4 and 3.9 GB; a wing
-with its wake, 40 000: 3.9 GB) and err on the high side (estimates 2.7, 6.6 and 4.0 GB).
+Fast path (:mod:`solver.fast_solve`): per near pair the sparse correction (8 + 4 bytes), the
+near operator's single-precision values (4) and the preconditioner's share with its incomplete
+factors (the pair list is built in blocks of a bounded size); per FMM point (quadrature sources
+with their images, and targets) the FMM3D tree and expansions of the accurate sum that sets
+the diagonal (about 5.7 kB a point at 1e-7, measured on a 40 180-panel wing), which comes on
+top of the near field; per panel the GMRES Krylov basis and the mesh arrays; the exact wake
+columns. The constants below were fitted to the peak RSS of benchmarks/bench_solver.py
+(2026-12-17: spheres of 10 000 and 40 000 panels 0.64 and 2.15 GB, wings with their wakes of
+10 086 and 40 180 panels 0.81 and 2.35-2.53 GB) and err on the high side by 10-30 %
+(estimates with the sampled pair count: 0.82, 2.40, 0.91 and 2.97 GB).
 """
 
 from __future__ import annotations
@@ -30,10 +33,10 @@ from .near_field import estimate_near_pairs
 BASE_BYTES = 300e6
 #: Dense path: mesh, right-hand sides and post-processing per panel [bytes].
 DENSE_PER_PANEL = 4e3
-#: Fast path, per near pair (indices, ratios, values, CSR copies, ILU share) [bytes].
-FAST_PER_PAIR = 75.0
-#: Fast path, per FMM point (fmm3dpy's tree and expansions at FMM_EPS) [bytes].
-FAST_PER_FMM_POINT = 2.5e3
+#: Fast path, per near pair (correction, near operator, ILU share) [bytes].
+FAST_PER_PAIR = 24.0
+#: Fast path, per FMM point (fmm3dpy's tree and expansions at FMM_EPS_ACCURATE) [bytes].
+FAST_PER_FMM_POINT = 6.5e3
 #: Fast path, per panel besides the Krylov basis (mesh, quadrature, stencil, fields) [bytes].
 FAST_PER_PANEL = 6e3
 
