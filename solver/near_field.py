@@ -43,8 +43,8 @@ from .mesh import PanelMesh
 NEAR_RADIUS = 8.0
 #: Pairs processed at once (bounds the temporaries to a few hundred MB).
 PAIRS_PER_BLOCK = 4_000_000
-#: Targets of the first block, which measures the pairs per target for the others.
-FIRST_BLOCK_TARGETS = 512
+#: Targets sampled at random for the mean number of near pairs per target (the block size).
+SAMPLE_TARGETS = 512
 
 
 @dataclass(frozen=True, eq=False)
@@ -120,14 +120,19 @@ def build_near_field(
         np.ascontiguousarray(dipoles.dipoles),
     )
     correction, close, near_exact, n_pairs = [], [], [], 0
-    # Pairs per target, updated as blocks go. The first block is small because a guess from
-    # the area within the radius is far off for elongated panels (a wing's spanwise strips have
-    # 9x as many pairs): sized by it, the first block took in every pair of a 40 000-panel wing
-    # at once, 3.3 GB of temporaries for a result of 0.5 GB.
-    per_target = 0.5 * math.pi * radius**2 * len(signs)
+    # Targets per block from the pairs per target: the larger of a random sample's mean and the
+    # last block's. A guess from the area within the radius is 9x low for a wing's elongated
+    # panels (a first block so sized took every pair of a 40 000-panel wing at once: 3.3 GB of
+    # temporaries for a 0.5 GB result), and a first block of the mesh's first panels measures
+    # only its own corner (a sphere's pole: blocks then grew to the whole 200 000-panel mesh).
+    sample = np.random.default_rng(0).choice(n, min(n, SAMPLE_TARGETS), replace=False)
+    mean_per_target = max(
+        1.0, sum(len(classes.pairs(centroids[sample] * sign)[0]) for sign in signs) / len(sample)
+    )
+    per_target = mean_per_target
     start = 0
     while start < n:
-        size = FIRST_BLOCK_TARGETS if start == 0 else max(256, int(PAIRS_PER_BLOCK / per_target))
+        size = max(256, int(PAIRS_PER_BLOCK / per_target))
         stop = min(n, start + size)
         block = np.arange(start, stop)
         rows, cols, imgs, ratio = [], [], [], []
@@ -166,7 +171,7 @@ def build_near_field(
             )
         )
         n_pairs += len(r_all)
-        per_target = max(1.0, len(r_all) / len(block))
+        per_target = max(mean_per_target, len(r_all) / len(block))
         start = stop
     stacked = scipy.sparse.vstack(correction, format="csr")
     return NearField(

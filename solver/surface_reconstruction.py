@@ -40,6 +40,8 @@ MIN_CONDITIONING = 1e-4
 #: relative Tikhonov term of the 6×6 solve (far below any accuracy target; never NaN)
 REGULARISATION = 1e-15
 N_COEFFS = 6
+#: Nodes of a reconstruction ring kept, the nearest to the panel (see build_surface_rings).
+MAX_RING_NODES = 64
 
 
 @dataclass(frozen=True, eq=False)
@@ -191,10 +193,21 @@ def build_surface_rings(
     ring_nodes = (panels @ incidence).tocsr()
     ring_nodes.sort_indices()
     sizes = np.diff(ring_nodes.indptr)
-    j_max = int(sizes.max())
     row = np.repeat(np.arange(n), sizes)
-    col = np.arange(len(row)) - np.repeat(ring_nodes.indptr[:-1], sizes)
     r = ring_nodes.indices.astype(np.int64)
+    # A fan of panels round one node (a sphere's pole, a cylinder's cap) puts hundreds of nodes
+    # into its panels' rings, and the arrays below are (panels × the longest ring): a 200 704-
+    # panel lat-long sphere's pole rings of ~600 nodes took 15 GB. The nearest MAX_RING_NODES
+    # of a ring fit its height surface as well; rings of ordinary meshes are far shorter.
+    if sizes.max() > MAX_RING_NODES:
+        dist = np.sum((full.nodes[r] - mesh.centroids[row]) ** 2, axis=1)
+        order = np.lexsort((r, dist, row))  # by panel (as stored), then nearest first
+        rank = np.arange(len(row)) - np.repeat(ring_nodes.indptr[:-1], sizes)  # in that order
+        keep = np.sort(order[rank < MAX_RING_NODES])
+        row, r = row[keep], r[keep]
+        sizes = np.bincount(row, minlength=n)
+    j_max = int(sizes.max())
+    col = np.arange(len(row)) - np.repeat(np.concatenate([[0], np.cumsum(sizes)[:-1]]), sizes)
     idx = -np.ones((n, j_max), dtype=np.int64)
     sgn = np.ones((n, j_max, 3))
     idx[row, col] = owner[r]

@@ -93,3 +93,32 @@ def test_form_drag_of_the_built_in_originals_is_a_share_of_their_friction(name):
     for d in drag:
         assert np.isfinite(d.cd_total)
         assert 0.0 <= d.cd_form < 0.5 * d.cd_friction
+
+
+def test_a_trip_at_the_start_of_a_strip_without_a_layer_starts_it_at_the_first_step():
+    """A strip that starts blocked (θ = 0 at its first sample) and is tripped at once: the
+    transition cannot be placed inside the first step (no layer reaches its start), so it is
+    at the second sample, as before the located transition, and θ stays finite (a turbulent
+    layer started from θ = 0 divided by zero)."""
+    from solver.boundary_layer import Strip
+    from solver.boundary_layer.march import solve_strip_layer
+
+    n = 12
+    s = np.linspace(0.0, 1.0, n)
+    strip = Strip(
+        points=np.stack([s, np.zeros(n), np.zeros(n)], axis=1),
+        panel_idx=np.arange(n) // 3,
+        arc_length=s,
+        speeds=np.full(n, 10.0),
+        speed_slopes=np.zeros(n),
+        divergence=np.zeros(n),
+        streamwise=s,
+        widths=np.full(n, 0.3),
+        start_reason="blocked",
+        end_reason="blocked",
+        seed_panel=0,
+        seed_index=0,
+    )
+    layer = solve_strip_layer(strip, ViscousSettings(), trip_x=-1.0)
+    assert layer.transition_index == 1 and layer.transition_fraction == 1.0
+    assert np.all(np.isfinite(layer.theta)) and layer.theta[-1] > 0.0

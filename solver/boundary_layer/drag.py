@@ -222,7 +222,9 @@ def estimate_viscous_drag(
         transition_points=np.array(
             [la.transition_point for la in layers if la.transition_index >= 0]
         ).reshape(-1, 3),
-        separation_points=_points(layers, "separation_index"),
+        separation_points=np.array(
+            [la.separation_point for la in layers if la.separation_index >= 0]
+        ).reshape(-1, 3),
         panels=panels,
         layers=layers,
         untraced=strip_set.untraced,
@@ -239,11 +241,6 @@ def estimate_viscous_drag(
 def _unit_rows(v: np.ndarray) -> np.ndarray:
     n = np.linalg.norm(v, axis=1)
     return v / np.where(n > 0, n, 1.0)[:, None]
-
-
-def _points(layers, attr: str) -> np.ndarray:
-    pts = [la.strip.points[getattr(la, attr)] for la in layers if getattr(la, attr) >= 0]
-    return np.array(pts).reshape(-1, 3)
 
 
 def _warnings(strip_set: StripSet, layers) -> tuple[str, ...]:
@@ -350,7 +347,10 @@ def _split_steps(layers, starts, s, w, p, theta, shape, shear, state, form):
     is one more sample, attached, and the stretch after s_c is the separated sample's. Each
     sample holds its value over the half of its stretch next to it, counted in the panel of
     the step's first sample before the step's middle and in that of its last beyond, so the
-    panel sums move continuously as s_tr or s_c moves, across the step's ends too. The ends'
+    panel sums move continuously as s_tr or s_c moves, across the step's ends too. At an end
+    the boundary is s_c itself: the separated sample's panel gets no attached stretch (at a
+    rear stagnation point s_c is where the strip enters that panel), else the panel's vote
+    would flip to attached once s_c passed the middle and its friction would jump in. The ends'
     own half-steps are taken from ``w`` (in place). Returns arrays of (panel, weight, θ, H,
     ½CfUe², state, R), or None without such a step.
     """
@@ -359,9 +359,10 @@ def _split_steps(layers, starts, s, w, p, theta, shape, shear, state, form):
     def sample(g):
         return (theta[g], shape[g], shear[g], state[g], form[g])
 
-    def split(g, pieces):
-        """Step g − 1 → g as (start, end, values) stretches (each one sample's)."""
-        middle = 0.5 * (s[g - 1] + s[g])
+    def split(g, pieces, boundary=None):
+        """Step g − 1 → g as (start, end, values) stretches (each one sample's), those before
+        ``boundary`` (default: the step's middle) in the first sample's panel."""
+        middle = 0.5 * (s[g - 1] + s[g]) if boundary is None else boundary
         w[g - 1] -= 0.5 * (s[g] - s[g - 1])
         w[g] -= 0.5 * (s[g] - s[g - 1])
         for a, b, values in pieces:
@@ -396,6 +397,7 @@ def _split_steps(layers, starts, s, w, p, theta, shape, shear, state, form):
                     (0.5 * (s0 + s_c), s_c, (th, h_c, shear_c, state[g - 1], form[g - 1])),
                     (s_c, s1, sample(g)),
                 ),
+                boundary=s_c,  # the attached layer stays out of the separated sample's panel
             )
     if not rows:
         return None
@@ -426,6 +428,9 @@ def panel_entry_fraction(mesh: PanelMesh, panel: int, p0: np.ndarray, p1: np.nda
     # at, so a sample just outside a curved panel's plane outline still gets a nearby point
     num = np.einsum("ij,ij->i", inward, a - uv)  # >= 0: p0 inside that edge's half-plane
     den = inward @ (b - a)
+    # a step along an edge, p0 a rounding error outside it, would enter "at infinity": inside
+    size = float(np.sqrt(max(abs(signed_area), 1e-300)))
+    num = np.where(num > -1e-9 * size * np.linalg.norm(inward, axis=1), np.maximum(num, 0.0), num)
     entering = den > 0.0
     t_in = float(np.max(-num[entering] / den[entering], initial=0.0))
     return min(max(t_in, 0.0), 1.0)

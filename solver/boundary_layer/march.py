@@ -140,7 +140,7 @@ def _layer_between(strip: Strip, theta, shape, i: int, f: float, shear: float) -
     def at(values) -> float:
         return float(values[i - 1] + f * (values[i] - values[i - 1]))
 
-    th = theta[i - 1] + f * (min(theta[i], END_THETA_GROWTH * theta[i - 1]) - theta[i - 1])
+    th = theta[i - 1] + f * (min(END_THETA_GROWTH * theta[i - 1], theta[i]) - theta[i - 1])  # NaN: the cap
     return (f, at(strip.arc_length), float(th), at(shape), shear, at(strip.speeds), at(strip.spreading))
 
 
@@ -274,22 +274,25 @@ def march_layer(
                 )
                 g = _michel_margin(ue[i], th, s[i], nu)
                 if why != NO_TRANSITION:
-                    f = _transition_fraction(
-                        why,
-                        i,
-                        s,
-                        x,
-                        trip_s,
-                        trip_x,
-                        lam_prev,
-                        lam,
-                        lambda_sep,
-                        g_prev,
-                        g,
-                        amp_prev,
-                        n_amp,
-                        n_crit,
-                    )
+                    # located inside the step only where a layer reaches its start (θ > 0 there)
+                    f = 1.0
+                    if th_prev > 0.0 and np.isfinite(lam_prev):
+                        f = _transition_fraction(
+                            why,
+                            i,
+                            s,
+                            x,
+                            trip_s,
+                            trip_x,
+                            lam_prev,
+                            lam,
+                            lambda_sep,
+                            g_prev,
+                            g,
+                            amp_prev,
+                            n_amp,
+                            n_crit,
+                        )
                     now, i_tr, reason = TURBULENT, i, why
                     th, y = _turbulent_from(
                         f, i, th_prev, th, lam_prev, lam, s, ue, due, div, nu, at_transition
@@ -379,11 +382,14 @@ class StripLayer:
     def transition_point(self) -> np.ndarray | None:
         """(3,) [m]: where the layer becomes turbulent, inside the step before
         ``transition_index`` (None without a transition)."""
-        i, f = self.transition_index, self.transition_fraction
-        if i < 0:
-            return None
-        p = self.strip.points
-        return p[i] if i == 0 or not np.isfinite(f) else p[i - 1] + f * (p[i] - p[i - 1])
+        return _point_in_step(self.strip.points, self.transition_index, self.transition_fraction)
+
+    @property
+    def separation_point(self) -> np.ndarray | None:
+        """(3,) [m]: where the layer leaves the surface, inside the step before
+        ``separation_index`` where it was located (``at_end``), else at that sample (None: it
+        does not)."""
+        return _point_in_step(self.strip.points, self.separation_index, float(self.at_end[0]))
 
     def theta_far(self, speed: float) -> float:
         """Squire–Young: θ∞ = θ (Ue/U)^((H + 5)/2) at the end of the attached layer [m]
@@ -394,6 +400,14 @@ class StripLayer:
             i = self.end_index
             theta, shape, ue = self.theta[i], self.shape_factor[i], self.strip.speeds[i]
         return float(theta * (ue / speed) ** (0.5 * (shape + 5.0)))
+
+
+def _point_in_step(points: np.ndarray, i: int, f: float) -> np.ndarray | None:
+    """The point at the fraction f of the step from sample i − 1 to i (sample i where f is NaN;
+    None where i < 0: no such point)."""
+    if i < 0:
+        return None
+    return points[i] if i == 0 or not np.isfinite(f) else points[i - 1] + f * (points[i] - points[i - 1])
 
 
 def solve_strip_layer(
@@ -443,12 +457,18 @@ def solve_strip_layer(
     while k > 1 and last[k - 1] == last[-1]:
         k -= 1
     at_end = np.full(len(END_FIELDS), np.nan)
-    if strip.end_reason == "stagnation" and i_sep < 0 and n > 2:
-        # No layer reaches a rear stagnation point attached: it separates in the last panel.
+    if strip.end_reason == "stagnation" and (i_sep < 0 or i_sep >= k) and n > 2:
+        # No layer reaches a rear stagnation point attached: it separates where the strip
+        # enters the last panel (a separation inside that panel comes too late to count).
         f = 1.0 if entry_fraction is None else float(entry_fraction(strip, k))
         shear = 0.5 * cf[k - 1 : k + 1] * strip.speeds[k - 1 : k + 1] ** 2
         at_end[:] = _layer_between(strip, theta, shape, k, f, shear[0] + f * (shear[1] - shear[0]))
         state[k:], cf[k:], i_sep = SEPARATED, 0.0, k
+        if i_tr >= k:
+            # a transition at or past the entry lies in the separated panel: there is none on
+            # the attached surface (the last layer stays laminar up to the entry)
+            i_tr, reason = -1, NO_TRANSITION
+            at_transition[:] = np.nan
     elif i_sep > 0 and np.isfinite(at_separation[0]):
         f = _crossing(shape[i_sep - 1], at_separation[0], settings.h_separation)
         at_end[:] = _layer_between(strip, theta, shape, i_sep, f, 0.0)
