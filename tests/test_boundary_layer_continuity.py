@@ -10,7 +10,7 @@ step), and the panel sums split that step there. Two properties that fail withou
   1 mm apart (residuals from a quartic fit 5.7e-3 and 5.1e-3 of the mean).
 - The estimate converges in the sample spacing: with the transition at its sample, CD_total
   of the fairing rose by 2.2 % as the spacing went from 0.3 to 0.075 panel diameters (a
-  first-order lag of the transition); interpolated it changes by 0.6 % (bound 1 %).
+  first-order lag of the transition); interpolated it changes by 0.5 % (bound 1 %).
 """
 
 import dataclasses
