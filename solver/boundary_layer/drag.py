@@ -415,24 +415,41 @@ def panel_entry_fraction(mesh: PanelMesh, panel: int, p0: np.ndarray, p1: np.nda
     entry of the segment into the panel's outline in its plane (Cyrus–Beck), which moves
     continuously with the step."""
     n_corners = 3 if mesh.is_triangle[panel] else 4
-    corners = mesh.corners[panel][:n_corners]
-    frame = mesh.frames[panel]
-    uv = (corners - corners[0]) @ frame[:2].T
-    a, b = (np.asarray(p0) - corners[0]) @ frame[:2].T, (np.asarray(p1) - corners[0]) @ frame[:2].T
-    edges = np.roll(uv, -1, axis=0) - uv
-    inward = np.stack([-edges[:, 1], edges[:, 0]], axis=1)
-    signed_area = np.sum(uv[:, 0] * np.roll(uv[:, 1], -1) - np.roll(uv[:, 0], -1) * uv[:, 1])
-    if signed_area < 0:
-        inward = -inward
+    return float(
+        _entry_fraction(
+            mesh.corners[panel], mesh.frames[panel], n_corners, np.asarray(p0, float), np.asarray(p1, float)
+        )
+    )
+
+
+@numba.njit(cache=True)
+def _entry_fraction(corners, frame, n_corners, p0, p1):
     # the entry is the last crossing into an edge's inner half-plane; exits are not looked
     # at, so a sample just outside a curved panel's plane outline still gets a nearby point
-    num = np.einsum("ij,ij->i", inward, a - uv)  # >= 0: p0 inside that edge's half-plane
-    den = inward @ (b - a)
-    # a step along an edge, p0 a rounding error outside it, would enter "at infinity": inside
-    size = float(np.sqrt(max(abs(signed_area), 1e-300)))
-    num = np.where(num > -1e-9 * size * np.linalg.norm(inward, axis=1), np.maximum(num, 0.0), num)
-    entering = den > 0.0
-    t_in = float(np.max(-num[entering] / den[entering], initial=0.0))
+    uv = np.empty((n_corners, 2))
+    for c in range(n_corners):
+        for k in range(2):
+            uv[c, k] = np.sum((corners[c] - corners[0]) * frame[k])
+    a = np.array([np.sum((p0 - corners[0]) * frame[0]), np.sum((p0 - corners[0]) * frame[1])])
+    b = np.array([np.sum((p1 - corners[0]) * frame[0]), np.sum((p1 - corners[0]) * frame[1])])
+    signed_area = 0.0
+    for c in range(n_corners):
+        d = (c + 1) % n_corners
+        signed_area += uv[c, 0] * uv[d, 1] - uv[d, 0] * uv[c, 1]
+    orientation = 1.0 if signed_area >= 0.0 else -1.0
+    size = np.sqrt(max(abs(signed_area), 1e-300))
+    t_in = 0.0
+    for c in range(n_corners):
+        d = (c + 1) % n_corners
+        ex, ey = uv[d, 0] - uv[c, 0], uv[d, 1] - uv[c, 1]
+        nx, ny = -ey * orientation, ex * orientation  # inward normal of the edge
+        num = nx * (a[0] - uv[c, 0]) + ny * (a[1] - uv[c, 1])  # >= 0: p0 inside its half-plane
+        den = nx * (b[0] - a[0]) + ny * (b[1] - a[1])
+        # a step along an edge, p0 a rounding error outside it, would enter "at infinity"
+        if num > -1e-9 * size * np.sqrt(nx * nx + ny * ny):
+            num = max(num, 0.0)
+        if den > 0.0:
+            t_in = max(t_in, -num / den)
     return min(max(t_in, 0.0), 1.0)
 
 
