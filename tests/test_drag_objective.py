@@ -5,10 +5,11 @@ points).
 Reference: central finite differences of the scaled objective F/F_ref + w q/q_ref along the
 unit vector of its assembled gradient (the adjoint's dF/dk plus the drag term's) give that
 gradient's norm. The drag term is replaced here by a smooth stand-in (q = 1 + |k|² / m²,
-exact gradient), because the estimate itself is not smooth enough for the check: it jumps by
-0.1–0.7 % between shapes millimetres apart (sample-discrete transition and separation; see
-docs/boundary_layer.md, "As a design quantity"), so its own finite-difference gradient is
-noise at the steps where it would be local."""
+exact gradient), because the estimate itself is not smooth enough for the check: it still
+jumps by up to 0.1 % of CD_total between shapes a millimetre apart (the form drag's strip
+sampling; 0.8 % before transition and separation were located inside their sample step; see
+docs/boundary_layer.md, "Continuity"), so its own finite-difference gradient is noise at the
+steps where it would be local."""
 
 import numpy as np
 import pytest
