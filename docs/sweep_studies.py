@@ -1,7 +1,8 @@
 """The dissertation's parameter studies as sweeps: run them (or reuse those already in the run
 store) and write their summaries to docs/sweeps/ and the tables into docs/sweeps.md.
 
-    python docs/sweep_studies.py [--max-iter 300] [--workers 2] [--db sweep_studies.db] [STUDY ...]
+    python docs/sweep_studies.py [--max-iter 300] [--workers 2] [--db sweep_studies.db]
+                                 [--recompute-drag] [STUDY ...]
 
 STUDY is one of fairing_bias, wing_weight, wing_families, keel_weight (default: all). They reproduce the
 dissertation's studies in its set-up (``workbench.design.dissertation_settings``: the
@@ -176,6 +177,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-iter", type=int, default=300)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--db", type=Path, default=Path("sweep_studies.db"))
+    ap.add_argument(
+        "--recompute-drag",
+        action="store_true",
+        help="estimate every member's drag again instead of reusing the one stored with the run "
+        "(after the boundary-layer estimate changed)",
+    )
     args = ap.parse_args(argv)
     unknown = [s for s in args.studies if s not in STUDIES]
     if unknown:
@@ -205,7 +212,8 @@ def main(argv: list[str] | None = None) -> int:
     store = SweepStore(args.db)
     with sweep_client(args.workers) as client:
         for name, sweep_id in ids.items():
-            report = sweep_report(store, sweep_id, member_drags(client, store, sweep_id))
+            drags = member_drags(client, store, sweep_id, reuse_stored=not args.recompute_drag)
+            report = sweep_report(store, sweep_id, drags)
             write_outputs(report, out / f"{name}.json")
             sections.append(study_section(name, STUDIES[name][0], report))
             print(json.dumps({"study": name, "sweep": sweep_id, "members": len(report["members"])}))
