@@ -482,6 +482,12 @@ def tube_form_factors(layer: StripLayer, speed: float) -> np.ndarray:
 
 
 @numba.njit(cache=True)
+def _tube_deficit(theta, ue, shape, h, speed):
+    """U² θ∞ h = θ Ue² (Ue/U)^((H+1)/2) h: Squire–Young's wake momentum deficit of a tube."""
+    return theta * ue * ue * (ue / speed) ** (0.5 * (shape + 1.0)) * h
+
+
+@numba.njit(cache=True)
 def _tube_form_factors(
     s,
     ue,
@@ -517,7 +523,7 @@ def _tube_form_factors(
         else:
             friction[i] = friction[i - 1] + 0.5 * (shear + shear_prev) * (s[i] - s[i - 1])
         shear_prev = shear
-        deficit[i] = theta[i] * ue[i] * ue[i] * (ue[i] / speed) ** (0.5 * (shape[i] + 1.0)) * h[i]
+        deficit[i] = _tube_deficit(theta[i], ue[i], shape[i], h[i], speed)
         out[i] = 1.0
     a = 0
     while a < n:
@@ -529,16 +535,17 @@ def _tube_form_factors(
             if state[i] != SEPARATED:
                 e = i
         if e >= 0:
-            end_friction, end_deficit = friction[e], deficit[e]
-            if a <= separation_index < b:
+            holds_end = a <= separation_index < b
+            if holds_end:
                 e = min(e, end_index)
-                end_friction, end_deficit = friction[e], deficit[e]
-                if np.isfinite(at_end[0]) and e + 1 == separation_index and e + 1 != transition_index:
-                    # the layer leaves the surface inside the step after e (march.END_FIELDS)
-                    th_c, h_c, shear_c, ue_c, spread_c = at_end[2], at_end[3], at_end[4], at_end[5], at_end[6]
-                    shear_e = 0.5 * cf[e] * ue[e] * ue[e] * h[e]
-                    end_friction += 0.5 * (shear_e + shear_c * spread_c) * (at_end[1] - s[e])
-                    end_deficit = th_c * ue_c * ue_c * (ue_c / speed) ** (0.5 * (h_c + 1.0)) * spread_c
+            end_friction, end_deficit = friction[e], deficit[e]
+            located = np.isfinite(at_end[0]) and e + 1 == separation_index != transition_index
+            if holds_end and located:
+                # the layer leaves the surface inside the step after e (march.END_FIELDS)
+                th_c, h_c, shear_c, ue_c, spread_c = at_end[2], at_end[3], at_end[4], at_end[5], at_end[6]
+                shear_e = 0.5 * cf[e] * ue[e] * ue[e] * h[e]
+                end_friction += 0.5 * (shear_e + shear_c * spread_c) * (at_end[1] - s[e])
+                end_deficit = _tube_deficit(th_c, ue_c, h_c, spread_c, speed)
             tube_friction = end_friction - friction[a]
             if tube_friction > 0.0:
                 r = max(1.0, (end_deficit - deficit[a]) / tube_friction)

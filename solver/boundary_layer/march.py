@@ -391,16 +391,6 @@ class StripLayer:
         does not)."""
         return _point_in_step(self.strip.points, self.separation_index, float(self.at_end[0]))
 
-    def theta_far(self, speed: float) -> float:
-        """Squire–Young: θ∞ = θ (Ue/U)^((H + 5)/2) at the end of the attached layer [m]
-        (where it leaves the surface inside a step, ``at_end``, else its last attached sample)."""
-        if np.isfinite(self.at_end[0]):
-            _, _, theta, shape, _, ue, _ = self.at_end
-        else:
-            i = self.end_index
-            theta, shape, ue = self.theta[i], self.shape_factor[i], self.strip.speeds[i]
-        return float(theta * (ue / speed) ** (0.5 * (shape + 5.0)))
-
 
 def _point_in_step(points: np.ndarray, i: int, f: float) -> np.ndarray | None:
     """The point at the fraction f of the step from sample i − 1 to i (sample i where f is NaN;
