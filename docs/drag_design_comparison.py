@@ -5,8 +5,9 @@ constraint and geometric bounds:
 
 - "F": the dissertation's objective, the pressure-gradient functional F alone;
 - "drag": F / F0 + W · CD_total / CD_total0 with the boundary-layer estimate
-  (solver.drag_objective.DragTerm, finite-difference gradient over the control points, strips
-  traced from the base shape's seeds), W large enough that the drag decides.
+  (solver.drag_objective.DragTerm; its gradient by default the exact one along the frozen
+  strips of each iterate, solver/drag_gradient.py, or ``--drag-gradient fd``: central
+  differences over the control points), W large enough that the drag decides.
 
 For the original and both optima: F, G_M, the drag estimate (friction, form, total,
 laminar fraction), and how far apart the two optimal shapes are (the control-point vectors:
@@ -16,6 +17,7 @@ docs/boundary_layer.md ("As a design quantity").
 
     python docs/drag_design_comparison.py [--case hpv_fairing] [--params JSON]
                                           [--drag-weight 10] [--max-iter 300]
+                                          [--drag-gradient adjoint|fd]
 """
 
 from __future__ import annotations
@@ -66,13 +68,20 @@ def main(argv=None) -> int:
     parser.add_argument("--params", default="{}", help="case parameters as JSON")
     parser.add_argument("--drag-weight", type=float, default=10.0)
     parser.add_argument("--max-iter", type=int, default=300)
+    parser.add_argument("--drag-gradient", choices=("adjoint", "fd"), default="adjoint")
     parser.add_argument("--out", type=Path, default=DOCS / "drag_design_comparison.json")
     args = parser.parse_args(argv)
     params = json.loads(args.params)
     case = build_case(args.case, params)
     evaluator = Evaluator(case.problem)
     settings = ViscousSettings(nu_m2_s=case.problem.flow.nu_m2_s)
-    term = DragTerm(case.s_ref_m2, settings, weight=args.drag_weight, body_symmetry=case.body_symmetry)
+    term = DragTerm(
+        case.s_ref_m2,
+        settings,
+        weight=args.drag_weight,
+        body_symmetry=case.body_symmetry,
+        gradient_method=args.drag_gradient,
+    )
     rows = {"original": drag_numbers(term, evaluator, np.zeros(evaluator.n_design))}
     ks, runs = {}, {}
     for name, drag in (("F", None), ("drag", term)):
@@ -104,6 +113,7 @@ def main(argv=None) -> int:
         "n_panels": case.problem.mesh.n_panels,
         "n_design": evaluator.n_design,
         "drag_weight": args.drag_weight,
+        "drag_gradient": args.drag_gradient,
         "runs": runs,
         "rows": rows,
         "shape": shape,

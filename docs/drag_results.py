@@ -1,7 +1,7 @@
 """Boundary-layer drag of original and optimised shapes, from ``workbench optimise --json`` runs.
 
 Each run file holds the case, its settings and the final control points k; the drag estimate
-(docs/theory.md section 12) of k = 0 and of the final k is computed at every design angle and
+(docs/boundary_layer.md section 12) of k = 0 and of the final k is computed at every design angle and
 written to docs/drag_results.json, with the markdown table printed for docs/boundary_layer.md.
 
     workbench optimise hpv_fairing --bias -0.2 --json runs/hpv_b-0.2.json   # one per protocol

@@ -7,7 +7,7 @@ force and moment coefficients. Bad input prints one line that says what is wrong
 with status 2; so does a mesh whose solve would not fit in memory (with the estimate and the
 remedy: the fast path, or ``--decimate N``).
 With ``--viscous`` (``--nu`` or ``--reynolds``, ``--transition michel|en``, ``--ncrit``,
-``--trip``) also the boundary-layer drag estimate (docs/theory.md section 12).
+``--trip``) also the boundary-layer drag estimate (docs/boundary_layer.md section 12).
 """
 
 from __future__ import annotations
@@ -142,7 +142,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="repair orientation, weld duplicate nodes, drop degenerate panels",
     )
-    v = a.add_argument_group("viscous drag estimate (docs/theory.md section 12)")
+    v = a.add_argument_group("viscous drag estimate (docs/boundary_layer.md section 12)")
     v.add_argument(
         "--viscous",
         "--drag",

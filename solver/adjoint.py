@@ -112,17 +112,37 @@ def _output_partials(ev: Evaluation, n_out: int, n: int):
 def compute_gradients(evaluator: Evaluator, ev: Evaluation) -> Gradients:
     """∂F_w/∂k and ∂G_M/∂k at the evaluation ``ev`` (see the module docstring)."""
     p = evaluator.problem
+    n, n_f = ev.mesh.n_panels, ev.solution.n_freestreams
+    has_strat = ev.stratford is not None
+    n_out = 1 + (n_f if has_strat else 0)
+    cp_part, g_bar, v_part = _output_partials(ev, n_out, n)
+
+    def explicit(c_bar, n_bar, s_bar) -> None:
+        _functional_geometry_bars(evaluator, ev, c_bar, n_bar, s_bar)
+
+    total, timings = output_gradients(evaluator, ev, cp_part, g_bar, v_part, explicit)
+    dG = total[1:] if has_strat else np.zeros((n_f if p.stratford else 0, evaluator.n_design))
+    return Gradients(dF_dk=total[0], dG_M_dk=dG, timings_s=timings)
+
+
+def output_gradients(evaluator: Evaluator, ev: Evaluation, cp_part, g_bar, v_part, geometry_bars):
+    """d(output)/dk (n_out, n_design) of outputs of the surface fields, and stage timings.
+
+    cp_part (O, F, N), g_bar and v_part (O, F, N, 3): each output's partials with respect to
+    Cp, ∇Cp and V of every freestream; ``geometry_bars(c_bar, n_bar, s_bar)`` adds in place
+    its explicit partials with respect to the centroids, normals (O, n_moving, 3) and areas
+    (O, n_moving) of the moving panels (the geometry it sees besides the fields), and
+    returns those with respect to the mesh nodes (O, n_nodes, 3), or None.
+    """
     mesh, sol, fields = ev.mesh, ev.solution, ev.fields
     stencil = evaluator.stencil
     deformation = evaluator.deformation
-    n, n_f, n_k = mesh.n_panels, sol.n_freestreams, evaluator.n_design
-    has_strat = ev.stratford is not None
-    n_out = 1 + (n_f if has_strat else 0)
+    n, n_f = mesh.n_panels, sol.n_freestreams
+    n_out = cp_part.shape[0]
     t0 = time.perf_counter()
 
     # --- ∂o/∂μ for every output and freestream (reverse through Cp and G) ----------------
     # cp̄ = ∂o/∂Cp + Gᵀ ḡ,  V̄ = ∂o/∂V − (2/U²) V cp̄,  Φ̄ = Gᵀ V̄,  μ̄ = −Φ̄  (Φ = −μ)
-    cp_part, g_bar, v_part = _output_partials(ev, n_out, n)
     n_b = n_out * n_f
     u2 = np.sum(sol.v_inf * sol.v_inf, axis=1)  # (F,)
     cp_bar = cp_part + surface_gradient_vjp(fields.weights, stencil, g_bar.reshape(n_b, n, 3)).reshape(
@@ -182,7 +202,9 @@ def compute_gradients(evaluator: Evaluator, ev: Evaluation) -> Gradients:
     t2 = time.perf_counter()
 
     # --- ∂o/∂X at fixed μ: reverse mode through the post-processing ----------------------
-    post_corner_bar, post_node_bar = _post_processing_bars(evaluator, ev, lam.shape[0], g_bar, v_bar)
+    post_corner_bar, post_node_bar = _post_processing_bars(
+        evaluator, ev, lam.shape[0], g_bar, v_bar, geometry_bars
+    )
     corner_bar += post_corner_bar
     node_grad = np.zeros((mesh.n_nodes, 3 * n_out))
     if post_node_bar is not None:  # the polynomial fit's surface reconstruction sees the nodes
@@ -202,48 +224,19 @@ def compute_gradients(evaluator: Evaluator, ev: Evaluation) -> Gradients:
     per_output = node_grad.reshape(mesh.n_nodes, n_out, 3).transpose(1, 0, 2)
     total = (deformation.jacobian.T @ per_output.reshape(n_out, -1).T).T  # (n_out, n_k)
     t3 = time.perf_counter()
-    dG = total[1:] if has_strat else np.zeros((n_f if p.stratford else 0, n_k))
-    return Gradients(
-        dF_dk=total[0],
-        dG_M_dk=dG,
-        timings_s={
-            "adjoint_solve_s": t1 - t0,
-            "matrix_terms_s": t2 - t1,
-            "post_terms_s": t3 - t2,
-            "total_s": t3 - t0,
-        },
-    )
+    return total, {
+        "adjoint_solve_s": t1 - t0,
+        "matrix_terms_s": t2 - t1,
+        "post_terms_s": t3 - t2,
+        "total_s": t3 - t0,
+    }
 
 
-def _post_processing_bars(
-    evaluator: Evaluator, ev: Evaluation, n_out: int, g_bar: np.ndarray, v_bar: np.ndarray
-) -> tuple[np.ndarray, np.ndarray | None]:
-    """∂o/∂(corners of the moving panels) (n_out, n_moving, 4, 3) with μ held fixed, and the
-    part that reaches the nodes directly (n_out, n_nodes, 3; None for the linear fit).
-
-    W̄ = Σ_f (V̄_f ⊗ ΔΦ_f + ḡ_f ⊗ ΔCp_f) on the fits that the moving panels enter, reverse
-    through the weights, plus the explicit partials of F_w and G_M with respect to the
-    centroids, normals and areas, then reverse through the panel geometry.
-    """
+def _functional_geometry_bars(evaluator: Evaluator, ev: Evaluation, c_bar, n_bar, s_bar) -> None:
+    """The explicit partials of F_w (output 0) and of every G_M (output 1 + f) with respect to
+    the moving panels' centroids, normals and areas, added in place."""
     mesh, sol, fields = ev.mesh, ev.solution, ev.fields
-    stencil = evaluator.stencil
-    n = mesh.n_panels
     moving = evaluator.deformation.moving_panel_idx
-    rows, positioned = _affected_rows(stencil, moving, evaluator.deformation.moving_node_idx, n, mesh.n_nodes)
-    w_bar = weight_bars(rows, stencil.neighbour_idx[rows], sol.potential, fields.cp, v_bar, g_bar)
-    c_bar, n_bar, node_bar = fit_weights_vjp(
-        mesh.nodes,
-        mesh.centroids,
-        mesh.normals,
-        stencil,
-        rows,
-        w_bar,
-        height_panels=positioned,
-        heights=None if fields.heights is None else np.real(fields.heights),
-    )
-    # only the moving panels' own geometry changes: the explicit partials are needed there
-    c_bar, n_bar = c_bar[:, moving], n_bar[:, moving]
-    s_bar = np.zeros((n_out, len(moving)))
     for f, wt in enumerate(ev.cost.weights):
         nb, sb = cost_geometry_partials(
             fields.grad_cp[f], **evaluator.cost_arguments(mesh, fields, f), panel_idx=moving
@@ -264,5 +257,39 @@ def _post_processing_bars(
             c_bar[1 + f] += cb
             n_bar[1 + f] += nb
             s_bar[1 + f] += sb
+
+
+def _post_processing_bars(
+    evaluator: Evaluator, ev: Evaluation, n_out: int, g_bar: np.ndarray, v_bar: np.ndarray, geometry_bars
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """∂o/∂(corners of the moving panels) (n_out, n_moving, 4, 3) with μ held fixed, and the
+    part that reaches the nodes directly (n_out, n_nodes, 3; None for the linear fit).
+
+    W̄ = Σ_f (V̄_f ⊗ ΔΦ_f + ḡ_f ⊗ ΔCp_f) on the fits that the moving panels enter, reverse
+    through the weights, plus the outputs' explicit partials with respect to the centroids,
+    normals and areas (``geometry_bars``), then reverse through the panel geometry.
+    """
+    mesh, sol, fields = ev.mesh, ev.solution, ev.fields
+    stencil = evaluator.stencil
+    n = mesh.n_panels
+    moving = evaluator.deformation.moving_panel_idx
+    rows, positioned = _affected_rows(stencil, moving, evaluator.deformation.moving_node_idx, n, mesh.n_nodes)
+    w_bar = weight_bars(rows, stencil.neighbour_idx[rows], sol.potential, fields.cp, v_bar, g_bar)
+    c_bar, n_bar, node_bar = fit_weights_vjp(
+        mesh.nodes,
+        mesh.centroids,
+        mesh.normals,
+        stencil,
+        rows,
+        w_bar,
+        height_panels=positioned,
+        heights=None if fields.heights is None else np.real(fields.heights),
+    )
+    # only the moving panels' own geometry changes: the explicit partials are needed there
+    c_bar, n_bar = c_bar[:, moving], n_bar[:, moving]
+    s_bar = np.zeros((n_out, len(moving)))
+    direct = geometry_bars(c_bar, n_bar, s_bar)
+    if direct is not None:
+        node_bar = direct if node_bar is None else node_bar + direct
     corner_bar = panel_geometry_vjp(mesh.corners[moving], mesh.is_triangle[moving], c_bar, n_bar, s_bar)
     return corner_bar, node_bar

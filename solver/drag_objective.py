@@ -1,5 +1,5 @@
 """The boundary-layer drag as a design quantity of :func:`solver.optimise.optimise`
-(docs/theory.md section 12; docs/boundary_layer.md, "As a design quantity").
+(docs/boundary_layer.md section 12; docs/boundary_layer.md, "As a design quantity").
 
 An optional term of the objective and/or an optional constraint on one quantity of the
 estimate, averaged over the design angles:
@@ -10,13 +10,20 @@ estimate, averaged over the design angles:
 
 with q_ref the value at the start of the run.
 
-The gradient is by central finite differences over the design vector, two flow solves and
-boundary-layer estimates per control point, the perturbed shapes traced along the strips of
-the base shape (frozen strip seeds; the adjoint that gives dF/dk does not reach through the
-strips). That is honest but expensive: on the 720-panel fairing with 84 control points a
-gradient costs 168 analyses. The estimate is only piecewise smooth in k (transition and
-separation move from sample to sample), so the step ``step_m`` must be large enough to
-average over that and small enough to stay local (5 mm on a metre-sized body).
+The gradient (``gradient_method``):
+
+- "adjoint" (default): reverse mode through the estimate along the strips of the current
+  shape, held while the field along them changes, then the flow's adjoint
+  (:mod:`solver.drag_gradient`): one transposed solve per design angle and one reverse sweep,
+  whatever the number of control points. It is the exact derivative of that frozen-strip
+  estimate (checked against its central differences in tests/test_drag_gradient.py), and a
+  smooth one: the estimate traced anew at every shape jumps as strips and their samples
+  move across panels, by far more than a millimetre's change of shape makes.
+- "fd": central finite differences over the design vector, two flow solves and estimates
+  per control point, the perturbed shapes traced from the seeds of the base shape's strips:
+  168 analyses per gradient on the 720-panel fairing with 84 control points. The step
+  ``step_m`` must be large enough to average over the jumps and small enough to stay local
+  (5 mm on a metre-sized body).
 """
 
 from __future__ import annotations
@@ -27,9 +34,12 @@ from typing import Literal
 import numpy as np
 
 from .analysis import Evaluation, Evaluator
-from .boundary_layer import ViscousSettings, layers_of_evaluation
+from .boundary_layer import ViscousResult, ViscousSettings, layers_of_evaluation
+from .boundary_layer.frozen_paths import estimate_on_paths
+from .drag_gradient import drag_gradient
 
 DragQuantity = Literal["cd_total", "laminar_fraction"]
+GradientMethod = Literal["adjoint", "fd"]
 
 
 @dataclass(frozen=True)
@@ -41,7 +51,8 @@ class DragTerm:
     limit : bound of the constraint (None: none): CD_total <= limit, laminar fraction >= limit
     s_ref_m2 : reference area of CD [m²]; body_symmetry : the planes whose images are body
     settings : ViscousSettings (viscosity, transition model)
-    step_m : finite-difference step on each control point [m]
+    step_m : finite-difference step on each control point [m] (``gradient_method`` "fd")
+    gradient_method : "adjoint" (exact, along the frozen strips) or "fd" (module docstring)
     """
 
     s_ref_m2: float
@@ -51,6 +62,7 @@ class DragTerm:
     limit: float | None = None
     body_symmetry: tuple[str, ...] | None = None
     step_m: float = 5e-3
+    gradient_method: GradientMethod = "adjoint"
 
     def __post_init__(self) -> None:
         if self.quantity not in ("cd_total", "laminar_fraction"):
@@ -61,6 +73,8 @@ class DragTerm:
             raise ValueError(f"the drag limit must be positive and finite; got {self.limit}.")
         if not (np.isfinite(self.step_m) and self.step_m > 0):
             raise ValueError(f"the finite-difference step must be positive [m]; got {self.step_m}.")
+        if self.gradient_method not in ("adjoint", "fd"):
+            raise ValueError(f"gradient_method must be adjoint or fd; got {self.gradient_method!r}.")
         if self.weight == 0 and self.limit is None:
             raise ValueError("a DragTerm needs a weight > 0 or a limit (else leave it out).")
 
@@ -86,9 +100,41 @@ class DragTerm:
             return np.zeros(0)
         return np.array([self.sign * (self.limit - q) / self.limit])
 
-    def value(self, evaluation: Evaluation, seeds=None) -> float:
-        """The quantity of ``evaluation``'s shape and flow, averaged over the design angles."""
+    def value(self, evaluation: Evaluation, seeds=None, paths=None) -> float:
+        """The quantity of ``evaluation``'s shape and flow, averaged over the design angles:
+        along the strips ``paths`` (:meth:`paths_of` another shape) where given, else traced
+        on this shape (from ``seeds``, see :meth:`finite_difference_gradient`)."""
+        if paths is not None:
+            return float(np.mean([getattr(r, self.quantity) for r in self.results_on(evaluation, paths)]))
         return self.value_and_seeds(evaluation, seeds)[0]
+
+    def paths_of(self, evaluation: Evaluation) -> tuple[ViscousResult, ...] | None:
+        """The strips the optimiser holds over one SLSQP run from ``evaluation``'s shape (its
+        estimate per design angle), so that the objective it searches along is the smooth
+        function the exact gradient differentiates; None for the finite-difference method,
+        which traces every shape anew."""
+        if self.gradient_method != "adjoint":
+            return None
+        return layers_of_evaluation(
+            evaluation, self.settings.nu_m2_s, self.s_ref_m2, self.body_symmetry, self.settings
+        )[1]
+
+    def results_on(self, evaluation: Evaluation, paths) -> tuple[ViscousResult, ...]:
+        """The estimate of ``evaluation``'s flow along the strips ``paths``, per design angle."""
+        sol = evaluation.solution
+        return tuple(
+            estimate_on_paths(
+                evaluation.mesh,
+                evaluation.fields.velocity[f],
+                sol.v_inf[f],
+                self.settings,
+                path,
+                s_ref_m2=self.s_ref_m2,
+                symmetry=sol.symmetry,
+                body_symmetry=self.body_symmetry,
+            )
+            for f, path in enumerate(paths)
+        )
 
     def value_and_seeds(self, evaluation: Evaluation, seeds=None) -> tuple[float, tuple]:
         """(the quantity, the strips' seed panels per design angle); ``seeds`` reuses those of
@@ -98,7 +144,29 @@ class DragTerm:
         )
         return float(np.mean([getattr(d, self.quantity) for d in drag])), tuple(r.seeds for r in results)
 
-    def gradient(self, evaluator: Evaluator, evaluation: Evaluation, params=None) -> np.ndarray:
+    def gradient_analyses(self, n_design: int) -> int:
+        """The flow analyses one gradient costs (0 for the adjoint: one transposed solve per
+        design angle on the factorisation the evaluation holds)."""
+        return 0 if self.gradient_method == "adjoint" else 2 * n_design
+
+    def gradient(self, evaluator: Evaluator, evaluation: Evaluation, params=None, paths=None) -> np.ndarray:
+        """d(value)/dk (module docstring): the adjoint's along ``paths`` (default: the strips
+        of ``evaluation`` itself), or the finite differences under Stratford ``params``."""
+        if self.gradient_method == "adjoint":
+            return drag_gradient(
+                evaluator,
+                evaluation,
+                self.settings,
+                s_ref_m2=self.s_ref_m2,
+                body_symmetry=self.body_symmetry,
+                quantity=self.quantity,
+                results=None if paths is None else self.results_on(evaluation, paths),
+            )[1]
+        return self.finite_difference_gradient(evaluator, evaluation, params)
+
+    def finite_difference_gradient(
+        self, evaluator: Evaluator, evaluation: Evaluation, params=None
+    ) -> np.ndarray:
         """d(value)/dk by central differences (2 n_design analyses), under Stratford ``params``.
 
         Every perturbed shape is traced from the seed panels of ``evaluation``'s strips

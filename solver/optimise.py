@@ -183,6 +183,7 @@ class _CachedProblem:
         cache_size: int = 4,
         analysing=contextlib.nullcontext,
         drag: DragTerm | None = None,
+        drag_paths=None,
     ):
         self.evaluator = evaluator
         # entered around every analysis and gradient (_Run.analysing): SLSQP's line search
@@ -190,6 +191,7 @@ class _CachedProblem:
         self._analysing = analysing
         self.params = params
         self.drag = drag
+        self.drag_paths = drag_paths  # the strips the drag term is held on (DragTerm.paths_of)
         self._drag_values: dict[bytes, float] = {}
         self._drag_grads: dict[bytes, np.ndarray] = {}
         self._evals: OrderedDict[bytes, Evaluation] = OrderedDict()
@@ -234,19 +236,27 @@ class _CachedProblem:
         if key not in self._drag_values:
             evaluation = self.evaluation(k)
             with self._analysing():  # a stop may end the boundary-layer march too
-                self._drag_values[key] = self.drag.value(evaluation)
+                self._drag_values[key] = self.drag.value(evaluation, paths=self.drag_paths)
         return self._drag_values[key]
 
     def drag_gradient(self, k) -> np.ndarray:
-        """Its finite-difference gradient d q/dk (cached by k)."""
+        """Its gradient d q/dk (cached by k)."""
         assert self.drag is not None
         key = np.asarray(k, dtype=float).tobytes()
         if key not in self._drag_grads:
             evaluation = self.evaluation(k)
-            with self._analysing():  # 2 analyses per control point: a stop must not wait for them
-                self._drag_grads[key] = self.drag.gradient(self.evaluator, evaluation, self.params)
-            self.n_analyses += len(self._drag_grads[key])
+            with self._analysing():  # finite differences: 2 analyses per control point
+                self._drag_grads[key] = self.drag.gradient(
+                    self.evaluator, evaluation, self.params, paths=self.drag_paths
+                )
+            self.n_analyses += self.drag.gradient_analyses(len(self._drag_grads[key]))
         return self._drag_grads[key]
+
+
+#: the longest SLSQP run on one set of drag strips before they are traced anew ...
+DRAG_PATH_CHUNK = 40
+#: ... and a run on fresh strips that converges within this many iterations ends the phase
+DRAG_PATH_SETTLED = 2
 
 
 def constraint_names(problem: DesignProblem, n_angles: int) -> tuple[str, ...]:
@@ -627,8 +637,27 @@ class _Run:
         if current is None or current.stratford_params is not self.state.params:
             with self.analysing():
                 current = self.evaluator.evaluate(self.k, self.state.params)
-        res = self.slsqp(remaining, "frozen", current)[0]
-        return _status_from(res, self.n_iter, max_iter)
+        drag = self.settings.drag
+        if drag is None or drag.gradient_method != "adjoint":
+            res = self.slsqp(remaining, "frozen", current)[0]
+            return _status_from(res, self.n_iter, max_iter)
+        # The drag term is held on the strips of each run's start: SLSQP runs of at most
+        # DRAG_PATH_CHUNK iterations, the strips traced anew at each one's end, until a run
+        # from fresh strips converges within DRAG_PATH_SETTLED iterations (docs/boundary_layer.md,
+        # "As a design quantity").
+        while True:
+            before = self.n_iter
+            res, accepted = self.slsqp(min(remaining, DRAG_PATH_CHUNK), "frozen", current)
+            remaining = max_iter - self.n_iter
+            converged = getattr(res, "status", None) == 0
+            if (converged and accepted <= DRAG_PATH_SETTLED) or remaining <= 0 or not (
+                converged or getattr(res, "status", None) == 9
+            ):
+                return _status_from(res, self.n_iter, max_iter)
+            with self.analysing():
+                current = self.evaluator.evaluate(self.k, self.state.params)
+            if self.n_iter == before:
+                return _status_from(res, self.n_iter, max_iter)
 
     def result(self, status: OptimisationStatus, message: str) -> OptimisationResult:
         iterates = self.state.iterates
@@ -689,7 +718,13 @@ class _Run:
         """
         scale = self.scaling.scale
         drag = self.settings.drag
-        cached = _CachedProblem(self.evaluator, self.state.params, analysing=self.analysing, drag=drag)
+        paths = None
+        if drag is not None:
+            with self.analysing():  # the strips held over this run (DragTerm.paths_of)
+                paths = drag.paths_of(seed)
+        cached = _CachedProblem(
+            self.evaluator, self.state.params, analysing=self.analysing, drag=drag, drag_paths=paths
+        )
         # SLSQP asks for x0 * scale, which may differ from the seed's k in the last bit: file
         # the seed's evaluation under that key so it is not solved again.
         x_start = np.asarray(seed.k) / scale

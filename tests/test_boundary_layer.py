@@ -1,4 +1,4 @@
-"""Integral boundary layer along surface streamlines (docs/theory.md section 12).
+"""Integral boundary layer along surface streamlines (docs/boundary_layer.md section 12).
 
 References, each named in its test: Blasius' flat plate (θ = 0.664 x/√Re_x, Cf = 0.664/√Re_x),
 Schlichting's turbulent flat plate (Cf = 0.0592 Re_x^−0.2, Boundary-Layer Theory, 7th ed.,

@@ -1,4 +1,4 @@
-"""Form drag of the built-in cases (docs/theory.md section 12.5): never negative, and on the
+"""Form drag of the built-in cases (docs/boundary_layer.md section 12.5): never negative, and on the
 fairing the change the dissertation's OpenFOAM runs show (Section 4.2: after the optimisation
 at b = −0.2 the pressure drag falls by 10–25 %, the friction by 7 %, the total by more than
 10 %). The optimised design vector is the one `workbench optimise hpv_fairing --bias -0.2`

@@ -11,7 +11,7 @@ run an optimisation headless.
 
 CASE is a built-in case or a case file of one's own body (.toml or .json, docs/own_body.md).
 The optimisation summary (and the JSON's ``drag`` block) gives the boundary-layer drag
-estimate of the original and the final shape (docs/theory.md section 12).
+estimate of the original and the final shape (docs/boundary_layer.md section 12).
 
 Bad input prints one line and exits with status 2.
 """
@@ -101,7 +101,14 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=0.0,
         help="add W * CD_total/CD_total(start) of the boundary-layer estimate to the objective "
-        "(finite-difference gradient: 2 analyses per control point per iteration; docs/boundary_layer.md)",
+        "(docs/boundary_layer.md)",
+    )
+    opt.add_argument(
+        "--drag-gradient",
+        choices=("adjoint", "fd"),
+        default="adjoint",
+        help="the drag term's gradient: adjoint (exact along the frozen strips; default) or fd "
+        "(central differences, 2 analyses per control point per iteration)",
     )
     opt.add_argument(
         "--protocol",
@@ -217,7 +224,13 @@ def cmd_optimise(args) -> int:
         from solver.drag_objective import DragTerm
 
         settings_bl = ViscousSettings(nu_m2_s=problem.flow.nu_m2_s)
-        drag = DragTerm(case.s_ref_m2, settings_bl, weight=args.drag_weight, body_symmetry=case.body_symmetry)
+        drag = DragTerm(
+            case.s_ref_m2,
+            settings_bl,
+            weight=args.drag_weight,
+            body_symmetry=case.body_symmetry,
+            gradient_method=args.drag_gradient,
+        )
     frozen_from, frozen = frozen_parameters(args, case, problem)
     bar = ProgressBar(args.max_iter, enabled=not args.quiet)
     result = optimise(

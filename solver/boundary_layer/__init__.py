@@ -1,6 +1,6 @@
 """Integral boundary layer along surface streamlines: transition, separation and drag.
 
-docs/theory.md section 12. The panel method's surface velocity drives Thwaites' laminar
+docs/boundary_layer.md section 12. The panel method's surface velocity drives Thwaites' laminar
 method, Michel's or the e^N transition criterion and Head's turbulent method along strips
 of surface streamlines with their lateral spreading; friction comes from the wall shear,
 the total (friction + form) drag from the Squire–Young momentum deficit where the layer

@@ -1,4 +1,4 @@
-"""Friction and form drag of one flow from the boundary layer along its strips (theory 12.5).
+"""Friction and form drag of one flow from the boundary layer along its strips (docs/boundary_layer.md 12.5).
 
 Per panel, the strip samples inside it (weighted by their share of arc length) give θ, H,
 δ* = H θ, Cf and the state (the majority of laminar / turbulent / separated); panels no
@@ -196,7 +196,31 @@ def estimate_viscous_drag(
 
     strip_set = trace_strips(mesh, tri, v_inf, max_strips=settings.max_strips, covers=attached, seeds=seeds)
     layers = tuple(solved[id(s)] for s in strip_set.strips)
-    t2 = t3 = time.perf_counter()
+    t2 = time.perf_counter()
+    return result_of_layers(
+        mesh, layers, strip_set, velocity, v_inf, settings, s_ref, body, {"fields_s": t1 - t0}, t2 - t1
+    )
+
+
+def result_of_layers(
+    mesh: PanelMesh,
+    layers: tuple[StripLayer, ...],
+    strip_set: StripSet,
+    velocity: np.ndarray,
+    v_inf: np.ndarray,
+    settings: ViscousSettings,
+    s_ref: float,
+    body: tuple[str, ...],
+    timings: dict,
+    layers_s: float,
+) -> ViscousResult:
+    """The drag of the solved ``layers`` of one flow (module docstring): panel fields, the
+    friction and total sums, warnings. ``body``: the planes whose images are body."""
+    t3 = time.perf_counter()
+    speed = float(np.linalg.norm(v_inf))
+    axis = v_inf / speed
+    x = mesh.nodes @ axis
+    length = float(x.max() - x.min())
     panels = panel_layer(mesh, layers, strip_set, velocity, speed)
     directions = _unit_rows(velocity)
     n_images = 2 ** len(body)
@@ -230,10 +254,10 @@ def estimate_viscous_drag(
         untraced=strip_set.untraced,
         warnings=warnings,
         timings_s={
-            "fields_s": t1 - t0,
-            "strips_and_layers_s": t2 - t1,
+            **timings,
+            "strips_and_layers_s": layers_s,
             "drag_s": t4 - t3,
-            "total_s": t4 - t0,
+            "total_s": sum(timings.values()) + layers_s + t4 - t3,
         },
     )
 
@@ -289,16 +313,39 @@ def panel_layer(mesh: PanelMesh, layers, strip_set: StripSet, velocity, speed: f
     )
 
 
-def _panel_sums(layers, n: int, speed: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Arc-length-weighted panel sums of every strip's samples: (7, n) of weight, θ, H, δ*,
-    ½CfUe², laminar, turbulent; (n,) separated; (n,) ½CfUe² R (module docstring).
+@dataclass(frozen=True, eq=False)
+class SampleRows:
+    """The rows the panel sums add up: every strip's samples (the first ``n_samples`` rows,
+    strip after strip) and the samples that replace the steps a transition or the layer's end
+    lies inside (:func:`_split_steps`).
 
-    A transition or the layer's end inside a step splits it (:func:`_split_steps`), so the
-    sums move continuously as those points move along the strip.
+    panel (R,) int; weight (R,) [m], the row's arc length (rows past a separation scaled by
+    SEPARATED_WEIGHT); theta, shape, shear (½ Cf Ue²), state, form (the tube's R): its values.
+    For the drag gradient (:mod:`.drag_vjp`), where each row's values come from:
+    shear_source (R,) int, into [the samples' ½ Cf Ue² (n_samples), every layer's laminar
+    and turbulent ½ Cf Ue² at its transition (2 L), and at its end (L)]; form_source (R,) int,
+    the sample whose tube R the row carries; place_source (R,) int, −1 or into [every layer's
+    transition s (L), its end's s (L)]: the point the row's length moves with, and
+    weight_slope (R,): d weight / d that point. starts (L,) int: each strip's first row.
     """
-    sums = np.zeros((7, n))
-    if not layers:
-        return sums, np.zeros(n), np.zeros(n)
+
+    panel: np.ndarray
+    weight: np.ndarray
+    theta: np.ndarray
+    shape: np.ndarray
+    shear: np.ndarray
+    state: np.ndarray
+    form: np.ndarray
+    n_samples: int
+    shear_source: np.ndarray
+    form_source: np.ndarray
+    place_source: np.ndarray
+    weight_slope: np.ndarray
+    starts: np.ndarray
+
+
+def sample_rows(layers, speed: float) -> SampleRows:
+    """The rows of every strip's samples and split steps (:class:`SampleRows`)."""
 
     def joined(values) -> np.ndarray:  # every strip's samples in one row: one bincount a sum
         return np.concatenate([values(la) for la in layers])
@@ -318,21 +365,64 @@ def _panel_sums(layers, n: int, speed: float) -> tuple[np.ndarray, np.ndarray, n
     shape = joined(lambda la: la.shape_factor)
     shear = 0.5 * joined(lambda la: la.cf) * ue * ue
     form = joined(lambda la: tube_form_factors(la, speed))
+    n_joined = len(s)
+    index = np.arange(n_joined)
+    columns = [
+        p,
+        w,
+        theta,
+        shape,
+        shear,
+        state,
+        form,
+        index,
+        index,
+        np.full(n_joined, -1),
+        np.zeros(n_joined),
+    ]
     extra = _split_steps(layers, starts, s, w, p, theta, shape, shear, state, form)
     if extra is not None:
-        p, w, theta, shape, shear, state, form = (
-            np.concatenate([a, b]) for a, b in zip((p, w, theta, shape, shear, state, form), extra)
-        )
+        columns = [np.concatenate([a, b]) for a, b in zip(columns, extra)]
+    p, w, theta, shape, shear, state, form, shear_src, form_src, place_src, slope = columns
     # Past its separation a strip no longer follows a boundary layer: its samples mark a
     # panel separated only where no attached layer crosses it (a junction's horseshoe
     # separation must not take the attached fin behind it along).
-    w = np.where(state == SEPARATED, SEPARATED_WEIGHT * w, w)
+    scale = np.where(state == SEPARATED, SEPARATED_WEIGHT, 1.0)
+    return SampleRows(
+        panel=p.astype(np.int64),
+        weight=w * scale,
+        theta=theta,
+        shape=shape,
+        shear=shear,
+        state=state.astype(np.int8),
+        form=form,
+        n_samples=n_joined,
+        shear_source=shear_src.astype(np.int64),
+        form_source=form_src.astype(np.int64),
+        place_source=place_src.astype(np.int64),
+        weight_slope=slope * scale,
+        starts=starts.astype(np.int64),
+    )
+
+
+def _panel_sums(layers, n: int, speed: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Arc-length-weighted panel sums of every strip's samples: (7, n) of weight, θ, H, δ*,
+    ½CfUe², laminar, turbulent; (n,) separated; (n,) ½CfUe² R (module docstring).
+
+    A transition or the layer's end inside a step splits it (:func:`_split_steps`), so the
+    sums move continuously as those points move along the strip.
+    """
+    sums = np.zeros((7, n))
+    if not layers:
+        return sums, np.zeros(n), np.zeros(n)
+    r = sample_rows(layers, speed)
+    p, w, theta, shape, shear, state = r.panel, r.weight, r.theta, r.shape, r.shear, r.state
     for row, values in enumerate(
         (np.ones_like(w), theta, shape, shape * theta, shear, state == LAMINAR, state == TURBULENT)
     ):
         sums[row] = np.bincount(p, weights=w * values, minlength=n)
     separated = np.bincount(p, weights=w * (state == SEPARATED), minlength=n).astype(float)
-    shear_r = np.bincount(p, weights=w * shear * form, minlength=n).astype(float)
+    shear_r = np.bincount(p, weights=w * shear * r.form, minlength=n).astype(float)
     return sums, separated, shear_r
 
 
@@ -351,52 +441,66 @@ def _split_steps(layers, starts, s, w, p, theta, shape, shear, state, form):
     the boundary is s_c itself: the separated sample's panel gets no attached stretch (at a
     rear stagnation point s_c is where the strip enters that panel), else the panel's vote
     would flip to attached once s_c passed the middle and its friction would jump in. The ends'
-    own half-steps are taken from ``w`` (in place). Returns arrays of (panel, weight, θ, H,
-    ½CfUe², state, R), or None without such a step.
+    own half-steps are taken from ``w`` (in place). Returns the columns of
+    :class:`SampleRows` before the separated rows are scaled (panel, weight, θ, H, ½CfUe²,
+    state, R, shear source, form source, place source, weight slope), or None without such
+    a step.
     """
     rows: list = []
+    n_joined, n_layers = len(s), len(layers)
 
     def sample(g):
-        return (theta[g], shape[g], shear[g], state[g], form[g])
+        return (theta[g], shape[g], shear[g], state[g], form[g], g, g)
 
-    def split(g, pieces, boundary=None):
-        """Step g − 1 → g as (start, end, values) stretches (each one sample's), those before
-        ``boundary`` (default: the step's middle) in the first sample's panel."""
+    def split(g, pieces, place, boundary=None):
+        """Step g − 1 → g as (start, end, d start, d end, values) stretches (each one sample's;
+        the slopes are d/d ``place``), those before ``boundary`` (default: the step's middle)
+        in the first sample's panel."""
         middle = 0.5 * (s[g - 1] + s[g]) if boundary is None else boundary
+        d_middle = 0.0 if boundary is None else 1.0
         w[g - 1] -= 0.5 * (s[g] - s[g - 1])
         w[g] -= 0.5 * (s[g] - s[g - 1])
-        for a, b, values in pieces:
-            rows.append((p[g - 1], max(0.0, min(b, middle) - a), *values))
-            rows.append((p[g], max(0.0, b - max(a, middle)), *values))
+        for a, b, da, db, values in pieces:
+            before = min(b, middle) - a
+            d_before = (db if b < middle else d_middle) - da
+            after = b - max(a, middle)
+            d_after = db - (da if a > middle else d_middle)
+            rows.append((p[g - 1], max(0.0, before), *values, place, d_before if before > 0 else 0.0))
+            rows.append((p[g], max(0.0, after), *values, place, d_after if after > 0 else 0.0))
 
-    for la, start in zip(layers, starts):
+    for k, (la, start) in enumerate(zip(layers, starts)):
         i, f = la.transition_index, la.transition_fraction
         if i >= 1 and np.isfinite(f):
             g = start + i
             s0, s1 = s[g - 1], s[g]
             s_tr = s0 + f * (s1 - s0)
             _, _, th, h_lam, tau_lam, tau_turb = la.at_transition
+            laminar = (th, h_lam, tau_lam, LAMINAR, form[g - 1], n_joined + k, g - 1)
+            turbulent = (th, H_AFTER_TRANSITION, tau_turb, TURBULENT, form[g], n_joined + n_layers + k, g)
             split(
                 g,
                 (
-                    (s0, 0.5 * (s0 + s_tr), sample(g - 1)),
-                    (0.5 * (s0 + s_tr), s_tr, (th, h_lam, tau_lam, LAMINAR, form[g - 1])),
-                    (s_tr, 0.5 * (s_tr + s1), (th, H_AFTER_TRANSITION, tau_turb, TURBULENT, form[g])),
-                    (0.5 * (s_tr + s1), s1, sample(g)),
+                    (s0, 0.5 * (s0 + s_tr), 0.0, 0.5, sample(g - 1)),
+                    (0.5 * (s0 + s_tr), s_tr, 0.5, 1.0, laminar),
+                    (s_tr, 0.5 * (s_tr + s1), 1.0, 0.5, turbulent),
+                    (0.5 * (s_tr + s1), s1, 0.5, 0.0, sample(g)),
                 ),
+                place=k,
             )
         j = la.separation_index
         if j >= 1 and j != i and np.isfinite(la.at_end[0]):
             g = start + j
             s0, s_c, s1 = s[g - 1], la.at_end[1], s[g]
             _, _, th, h_c, shear_c, _, _ = la.at_end
+            attached = (th, h_c, shear_c, state[g - 1], form[g - 1], n_joined + 2 * n_layers + k, g - 1)
             split(
                 g,
                 (
-                    (s0, 0.5 * (s0 + s_c), sample(g - 1)),
-                    (0.5 * (s0 + s_c), s_c, (th, h_c, shear_c, state[g - 1], form[g - 1])),
-                    (s_c, s1, sample(g)),
+                    (s0, 0.5 * (s0 + s_c), 0.0, 0.5, sample(g - 1)),
+                    (0.5 * (s0 + s_c), s_c, 0.5, 1.0, attached),
+                    (s_c, s1, 1.0, 0.0, sample(g)),
                 ),
+                place=n_layers + k,
                 boundary=s_c,  # the attached layer stays out of the separated sample's panel
             )
     if not rows:
@@ -407,6 +511,8 @@ def _split_steps(layers, starts, s, w, p, theta, shape, shear, state, form):
         *(np.array(c, dtype=float) for c in cols[1:5]),
         np.array(cols[5], dtype=np.int8),
         np.array(cols[6], dtype=float),
+        *(np.array(c, dtype=np.int64) for c in cols[7:10]),
+        np.array(cols[10], dtype=float),
     )
 
 
@@ -554,21 +660,29 @@ def _tube_form_factors(
         a = b
 
 
-def _fill_from_neighbours(mesh: PanelMesh, values: np.ndarray, known: np.ndarray, sweeps: int = 100):
-    """Panels without samples take the mean of their known edge neighbours, sweep by sweep."""
-    values = values.copy()
+def fill_sweeps(mesh: PanelMesh, known: np.ndarray, sweeps: int = 100) -> list[tuple]:
+    """How panels without samples are filled: per sweep (todo (k,) the panels filled, nbr (k, m)
+    their neighbours, ok (k, m) which of them were known, count (k,)), each filled panel the
+    mean of its known edge neighbours."""
     known = known.copy()
     nbr = mesh_triangles(mesh).topology.panel_neighbours  # shared by shapes of these panels
+    out = []
     for _ in range(sweeps):
         if known.all():
             break
         ok = (nbr >= 0) & known[np.where(nbr >= 0, nbr, 0)]
         count = ok.sum(axis=1)
-        todo = ~known & (count > 0)
-        if not todo.any():
+        todo = np.nonzero(~known & (count > 0))[0]
+        if not len(todo):
             break
-        safe = np.where(ok, nbr, 0)
-        acc = np.einsum("kpj,pj->kp", values[:, safe], ok.astype(float))
-        values[:, todo] = acc[:, todo] / count[todo]
-        known = known | todo
+        out.append((todo, np.where(ok[todo], nbr[todo], 0), ok[todo].astype(float), count[todo]))
+        known[todo] = True
+    return out
+
+
+def _fill_from_neighbours(mesh: PanelMesh, values: np.ndarray, known: np.ndarray) -> np.ndarray:
+    """Panels without samples take the mean of their known edge neighbours, sweep by sweep."""
+    values = values.copy()
+    for todo, nbr, ok, count in fill_sweeps(mesh, known):
+        values[:, todo] = np.einsum("kpj,pj->kp", values[:, nbr], ok) / count
     return values

@@ -1,4 +1,4 @@
-"""Thwaites' laminar boundary layer along a spreading streamline (docs/theory.md section 12.2).
+"""Thwaites' laminar boundary layer along a spreading streamline (docs/boundary_layer.md section 12.2).
 
 Thwaites' integral (Thwaites 1949) with the streamline metric h of the strip (the distance
 between neighbouring streamlines; Rott & Crabtree's axisymmetric form with the body radius

@@ -1,4 +1,6 @@
-"""One strip's boundary layer from its attachment point to separation or its end (theory 12.1–12.4).
+"""One strip's boundary layer from its attachment point to separation or its end.
+
+docs/boundary_layer.md sections 12.1–12.4.
 
 Laminar (Thwaites, :mod:`.laminar`) until the first of: the trip, laminar separation
 (λ < λ_sep: a separation bubble forces transition), or the transition criterion (Michel's,
@@ -198,6 +200,7 @@ def march_layer(
     amplification,
     at_transition,
     at_separation,
+    tape,
 ):
     """Integrate the layer along one strip.
 
@@ -212,6 +215,12 @@ def march_layer(
     at_transition (TRANSITION_FIELDS,) float: filled with the layer at its transition point
     (``TRANSITION_FIELDS``; NaN without a transition); at_separation (1,) float: filled
     with H at the first separated sample before it is clipped to h_sep (NaN: none).
+    tape (n, 5) float: filled with what the drag gradient's reverse sweep needs
+    (:mod:`.layer_vjp`): the laminar θ² marched to each sample (NaN where the layer is not
+    laminar there; at the transition sample the laminar value before the turbulent start),
+    θ H1 of the turbulent layer (NaN where none), 1 where a fresh laminar layer starts (at
+    the strip's start and at an attachment line) else 0, and at each transition sample the
+    laminar share of its step and the criterion that fired (NaN elsewhere).
 
     Returns
     -------
@@ -227,6 +236,9 @@ def march_layer(
     lam_prev, g_prev, amp_prev, th_prev = np.nan, -np.inf, 0.0, 0.0
     at_transition[:] = np.nan
     at_separation[:] = np.nan
+    tape[:] = np.nan
+    tape[:, 2] = 0.0
+    tape[0, 2] = 1.0
     for i in range(n):
         ds = s[i] - s[i - 1] if i > 0 else 0.0
         if i > 0 and now == LAMINAR:
@@ -245,7 +257,9 @@ def march_layer(
                 at_transition[:] = np.nan
                 at_separation[:] = np.nan
                 restarts += 1
+                tape[i, 2] = 1.0
         if now == LAMINAR:
+            tape[i, 0] = theta2
             lam = theta2 * due[i] / nu
             h = thwaites_shape_factor(lam)
             theta[i], shape[i], state[i] = th, h, LAMINAR
@@ -294,12 +308,14 @@ def march_layer(
                             n_crit,
                         )
                     now, i_tr, reason = TURBULENT, i, why
+                    tape[i, 3], tape[i, 4] = f, why
                     th, y = _turbulent_from(
                         f, i, th_prev, th, lam_prev, lam, s, ue, due, div, nu, at_transition
                     )
                     h = head_h_of_h1(y / th)
                     theta[i], shape[i], state[i] = th, h, TURBULENT
                     cf[i] = ludwieg_tillmann(h, ue[i] * th / nu)
+                    tape[i, 1] = y
                     continue
                 lam_prev, g_prev, amp_prev, th_prev = lam, g, n_amp, th
             else:
@@ -308,6 +324,7 @@ def march_layer(
         amplification[i] = n_amp
         theta[i] = th
         if now == TURBULENT:
+            tape[i, 1] = y
             h = head_h_of_h1(y / th)
             if h >= h_sep:
                 now, i_sep = SEPARATED, i
@@ -319,6 +336,22 @@ def march_layer(
     if n > 1 and cf[0] == 0.0 and state[0] == LAMINAR:
         cf[0] = cf[1]
     return i_tr, reason, i_sep, restarts
+
+
+@dataclass(frozen=True, eq=False)
+class MarchRecord:
+    """What :func:`march_layer` did on one strip, before :func:`solve_strip_layer` applies the
+    rear-stagnation rule: its tape, its states and Cf, its transition (sample, reason code,
+    the TRANSITION_FIELDS) and its turbulent separation (sample, H there before the clip)."""
+
+    tape: np.ndarray
+    state: np.ndarray
+    cf: np.ndarray
+    transition_index: int
+    transition_reason: int
+    at_transition: np.ndarray
+    separation_index: int
+    separation_shape: float
 
 
 @dataclass(frozen=True, eq=False)
@@ -338,6 +371,8 @@ class StripLayer:
     separation_index : int, first separated sample (turbulent separation), or −1
     n_restarts : int, fresh layers started at attachment lines (module docstring); the
         indices above belong to the last one
+    record : MarchRecord, the march as it ran, before the rear-stagnation rule (what the
+        drag gradient's reverse sweep retraces, :mod:`.layer_vjp`)
     at_end : (len(END_FIELDS),) float, the layer where it leaves the surface inside the step
         before ``separation_index`` (NaN where it does not): the attached share of that step,
         s, θ, H, ½ Cf Ue², Ue and the spreading h there (:func:`solve_strip_layer`)
@@ -362,6 +397,7 @@ class StripLayer:
     separates_at_end: bool = False
     at_transition: np.ndarray = field(default_factory=lambda: np.full(len(TRANSITION_FIELDS), np.nan))
     at_end: np.ndarray = field(default_factory=lambda: np.full(len(END_FIELDS), np.nan))
+    record: MarchRecord | None = field(default=None, repr=False)
 
     @property
     def end_index(self) -> int:
@@ -400,6 +436,26 @@ def _point_in_step(points: np.ndarray, i: int, f: float) -> np.ndarray | None:
     return points[i] if i == 0 or not np.isfinite(f) else points[i - 1] + f * (points[i] - points[i - 1])
 
 
+def last_panel_start(strip: Strip) -> int:
+    """The first sample of the strip's last panel (at least 1)."""
+    last = strip.panel_idx
+    k = strip.n_samples - 1
+    while k > 1 and last[k - 1] == last[-1]:
+        k -= 1
+    return k
+
+
+def ends_at_rear_stagnation(strip: Strip, march_separation: int) -> bool:
+    """The rear-stagnation rule applies (:func:`solve_strip_layer`): the strip ends at a rear
+    stagnation point and the march did not separate before its last panel."""
+    k = last_panel_start(strip)
+    return (
+        strip.end_reason == "stagnation"
+        and (march_separation < 0 or march_separation >= k)
+        and strip.n_samples > 2
+    )
+
+
 def solve_strip_layer(
     strip: Strip, settings: ViscousSettings, trip_x: float = np.inf, entry_fraction=None
 ) -> StripLayer:
@@ -417,6 +473,7 @@ def solve_strip_layer(
     state = np.zeros(n, dtype=np.int8)
     at_transition = np.empty(len(TRANSITION_FIELDS))
     at_separation = np.empty(1)
+    tape = np.empty((n, 5))
     trip_s = np.inf if settings.trip_arc_length_m is None else settings.trip_arc_length_m
     mode = MODE_EN if settings.transition == "en" else MODE_MICHEL
     i_tr, reason, i_sep, restarts = march_layer(
@@ -441,13 +498,21 @@ def solve_strip_layer(
         amp,
         at_transition,
         at_separation,
+        tape,
     )
-    last = strip.panel_idx
-    k = n - 1  # the first sample of the strip's last panel
-    while k > 1 and last[k - 1] == last[-1]:
-        k -= 1
+    record = MarchRecord(
+        tape,
+        state.copy(),
+        cf.copy(),
+        int(i_tr),
+        int(reason),
+        at_transition.copy(),
+        int(i_sep),
+        float(at_separation[0]),
+    )
+    k = last_panel_start(strip)
     at_end = np.full(len(END_FIELDS), np.nan)
-    if strip.end_reason == "stagnation" and (i_sep < 0 or i_sep >= k) and n > 2:
+    if ends_at_rear_stagnation(strip, i_sep):
         # No layer reaches a rear stagnation point attached: it separates where the strip
         # enters the last panel (a separation inside that panel comes too late to count).
         f = 1.0 if entry_fraction is None else float(entry_fraction(strip, k))
@@ -484,4 +549,5 @@ def solve_strip_layer(
         ends_there,
         at_transition,
         at_end,
+        record,
     )

@@ -1,4 +1,4 @@
-"""One strip's samples from its seed panel, compiled (docs/theory.md section 12.1).
+"""One strip's samples from its seed panel, compiled (docs/boundary_layer.md section 12.1).
 
 From the seed panel's centroid projected onto the surface, the streamline is marched
 upstream to its attachment end and downstream to its end (:func:`.tracing.march`); the
@@ -197,6 +197,7 @@ def trace_seed(
         arc_length[n] = s_i
         points[n] = points[i]
         tri[n] = tri[i]
+        bary[n] = bary[i]
         speed[n] = speed[i]
         divergence[n] = divergence[i]
         if i <= nb:

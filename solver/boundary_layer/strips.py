@@ -1,4 +1,4 @@
-"""Streamline strips covering the wetted surface, with their spreading metric (theory 12.1).
+"""Streamline strips covering the wetted surface, with their spreading metric (docs/boundary_layer.md 12.1).
 
 Every panel the flow moves over is crossed by at least one strip: panels are taken in order
 of their distance from the middle of the body (streamwise), and each panel no strip has
@@ -50,6 +50,9 @@ class Strip:
     start_reason, end_reason : "stagnation" or "blocked"
     seed_panel : int
     seed_index : int, the sample at the seed
+    triangles : (n,) int, barycentric : (n, 3) float: where each sample lies on the flow's
+        triangulation (:class:`.tracing.SurfaceTriangulation`), so that another velocity field
+        can be read along the same path (:mod:`.frozen_paths`); None for a strip made by hand
     """
 
     points: np.ndarray
@@ -64,6 +67,8 @@ class Strip:
     end_reason: str
     seed_panel: int
     seed_index: int
+    triangles: np.ndarray | None = None
+    barycentric: np.ndarray | None = None
 
     @property
     def n_samples(self) -> int:
@@ -205,6 +210,8 @@ def trace_strips(
             divergence=b.divergence[:n].copy(),
             streamwise=b.streamwise[:n].copy(),
             widths=b.width[:n].copy(),
+            triangles=b.tri[:n].copy(),
+            barycentric=b.bary[:n].copy(),
             start_reason=END_REASONS[why_start],
             end_reason=END_REASONS[why_end],
             seed_panel=int(p),

@@ -1,4 +1,4 @@
-"""Compiled surface-streamline marching for the boundary-layer strips (docs/theory.md section 12).
+"""Compiled surface-streamline marching for the boundary-layer strips (docs/boundary_layer.md section 12).
 
 The marching rule is that of :mod:`solver.streamlines` (second-order predictor–corrector on
 the surface, projection onto the one-ring of the current triangle), compiled with numba

@@ -1,4 +1,4 @@
-"""Laminar–turbulent transition criteria (docs/theory.md section 12.3).
+"""Laminar–turbulent transition criteria (docs/boundary_layer.md section 12.3).
 
 Michel's criterion, in the form of Cebeci & Smith (Analysis of Turbulent Boundary Layers,
 1974, Eq. 9.6.2), with Re_x = Ue s / ν along the strip from its attachment point:
@@ -40,11 +40,17 @@ def critical_re_theta(h):
 
 
 @numba.njit(cache=True)
+def envelope_growth(h):
+    """θ dñ/ds of the Drela–Giles envelope above Re_θ0 (a function of H alone)."""
+    dn_dre = 0.01 * np.sqrt((2.4 * h - 3.7 + 2.5 * np.tanh(1.5 * h - 4.65)) ** 2 + 0.25)
+    l_h = (6.54 * h - 14.07) / (h * h)
+    m_h = (0.058 * (h - 4.0) ** 2 / (h - 1.0) - 0.068) / l_h
+    return dn_dre * 0.5 * (m_h + 1.0) * l_h
+
+
+@numba.njit(cache=True)
 def amplification_rate(h, theta, re_theta):
     """dñ/ds [1/m] of the Drela–Giles envelope at shape factor h, θ [m] and Re_θ; 0 below Re_θ0."""
     if re_theta <= critical_re_theta(h):
         return 0.0
-    dn_dre = 0.01 * np.sqrt((2.4 * h - 3.7 + 2.5 * np.tanh(1.5 * h - 4.65)) ** 2 + 0.25)
-    l_h = (6.54 * h - 14.07) / (h * h)
-    m_h = (0.058 * (h - 4.0) ** 2 / (h - 1.0) - 0.068) / l_h
-    return dn_dre * 0.5 * (m_h + 1.0) * l_h / theta
+    return envelope_growth(h) / theta

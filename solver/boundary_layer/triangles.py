@@ -1,4 +1,5 @@
-"""The flow-independent part of the strips' triangulation, computed once per mesh (theory 12.1).
+"""The flow-independent part of the strips' triangulation, computed once per mesh
+(docs/boundary_layer.md section 12.1).
 
 The strips' tracer (:mod:`.tracing`) works on the panels split into triangles (a quad along
 its 0–2 diagonal). Everything it needs that does not depend on the flow is here: the

@@ -1,4 +1,5 @@
-"""Head's entrainment method for the turbulent layer along a spreading streamline (theory 12.4).
+"""Head's entrainment method for the turbulent layer along a spreading streamline
+(docs/boundary_layer.md section 12.4).
 
 Momentum and entrainment along a strip of metric h (Head 1958, ARC R&M 3152; in the
 axisymmetric form with r → h), with D = d ln(h Ue)/ds = div_S V / Ue:
@@ -6,10 +7,11 @@ axisymmetric form with r → h), with D = d ln(h Ue)/ds = div_S V / Ue:
     dθ/ds = Cf/2 − (H + 1) θ Ue'/Ue − θ D
     d(θ H1)/ds = F(H1) − θ H1 D,               F(H1) = 0.0306 (H1 − 3)^−0.6169
 
-    H1(H) = 3.3 + 0.8234 (H − 1.1)^−1.287     (H ≤ 1.6)
-          = 3.3 + 1.5501 (H − 0.6778)^−3.064   (H > 1.6)     (Cebeci & Bradshaw 1977, Eq. 10.44)
+    H1(H) = 3.3 + 0.8234 (H − 1.1)^−1.287     (H ≤ 1.5847)
+          = 3.3 + 1.5501 (H − 0.6778)^−3.064   (H > 1.5847)  (Cebeci & Bradshaw 1977, Eq. 10.44)
 
-and Ludwieg & Tillmann's skin friction Cf = 0.246 · 10^(−0.678 H) Re_θ^−0.268. Turbulent
+(their switch at H = 1.6 moved to H = 1.5847, where the two fits meet, so that H(H1) is
+continuous) and Ludwieg & Tillmann's skin friction Cf = 0.246 · 10^(−0.678 H) Re_θ^−0.268. Turbulent
 separation where H exceeds ``H_SEPARATION`` = 2.4 (Head's method puts it between 1.8 and
 2.4; Cebeci & Bradshaw 1977, §10.3). Integrated by Heun's method with sub-steps no longer
 than half the shortest linear relaxation length: θ/|F'(H1)| of the entrainment equation,
@@ -29,19 +31,25 @@ H_AFTER_TRANSITION = 1.4
 _H1_FLOOR = 3.3 + 1e-6  # H1 → 3.3 as H → ∞
 
 
+#: where the two fits of H1(H) meet (Cebeci & Bradshaw switch at H = 1.6, where they differ by
+#: 0.022 in H1: H(H1) jumped by 0.004 there, and a derivative taken across it was noise)
+H_BRANCH = 1.5846701460602628
+H1_BRANCH = 5.391421237242685
+
+
 @numba.njit(cache=True)
 def head_h1(h):
     """Head's mass-flow shape factor H1 = (δ − δ*)/θ of H."""
-    if h <= 1.6:
+    if h <= H_BRANCH:
         return 3.3 + 0.8234 * max(h - 1.1, 1e-6) ** -1.287
     return 3.3 + 1.5501 * (h - 0.6778) ** -3.064
 
 
 @numba.njit(cache=True)
 def head_h_of_h1(h1):
-    """H of H1 (the inverse of :func:`head_h1`)."""
+    """H of H1 (the inverse of :func:`head_h1`, continuous)."""
     h1 = max(h1, _H1_FLOOR)
-    if h1 >= 3.3 + 0.8234 * 0.5**-1.287:
+    if h1 >= H1_BRANCH:
         return 1.1 + ((h1 - 3.3) / 0.8234) ** (-1.0 / 1.287)
     return 0.6778 + ((h1 - 3.3) / 1.5501) ** (-1.0 / 3.064)
 
@@ -68,13 +76,26 @@ def _rates(theta, y, ue, due, d, nu):
 
 
 @numba.njit(cache=True)
-def head_step(theta, y, ue0, ue1, due0, due1, d0, d1, ds, nu):
-    """(θ, θ H1) at the end of a step of length ds, coefficients linear along it."""
+def head_substeps(theta, y, ue0, ue1, due0, due1, d0, d1, ds):
+    """The number of Heun sub-steps of :func:`head_step` (module docstring)."""
     h1 = max(y / theta, _H1_FLOOR)
     slope = 0.0306 * 0.6169 * max(h1 - 3.0, 1e-6) ** -1.6169  # |dF/dH1|
     # the fastest linear rate of the pair: entrainment relaxation, spreading, acceleration
     rate = slope / theta + max(abs(d0), abs(d1)) + 3.0 * max(abs(due0) / ue0, abs(due1) / ue1)
-    n_sub = int(min(max(np.ceil(ds * rate / 0.5), 1.0), 1000.0))
+    return int(min(max(np.ceil(ds * rate / 0.5), 1.0), 1000.0))
+
+
+@numba.njit(cache=True)
+def head_step(theta, y, ue0, ue1, due0, due1, d0, d1, ds, nu):
+    """(θ, θ H1) at the end of a step of length ds, coefficients linear along it."""
+    n_sub = head_substeps(theta, y, ue0, ue1, due0, due1, d0, d1, ds)
+    return head_integrate(theta, y, ue0, ue1, due0, due1, d0, d1, ds, nu, n_sub)
+
+
+@numba.njit(cache=True)
+def head_integrate(theta, y, ue0, ue1, due0, due1, d0, d1, ds, nu, n_sub):
+    """:func:`head_step` with ``n_sub`` Heun sub-steps (a smooth function of the rest, which
+    the drag gradient differentiates with the count held)."""
     h = ds / n_sub
     for k in range(n_sub):
         f0 = k / n_sub

@@ -1,4 +1,4 @@
-"""The boundary-layer drag estimate of every sweep member (docs/theory.md section 12), one Dask
+"""The boundary-layer drag estimate of every sweep member (docs/boundary_layer.md section 12), one Dask
 task per member on the sweep's own workers, for the summary's drag columns.
 
 Each member's start point and result (its best feasible iterate, else its last: the shape the

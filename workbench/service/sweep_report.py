@@ -27,7 +27,7 @@ COLUMNS = ("F0", "F", "G_M", "feasible", "iterations", "time_s", "status", "run_
 DRAG_COLUMNS = ("CD_friction0", "CD_friction", "CD_total0", "CD_total", "drag_lower_bound")
 #: printed under a table with drag columns
 DRAG_NOTE = (
-    "CD: boundary-layer estimate (docs/theory.md section 12) of start -> result, one value per "
+    "CD: boundary-layer estimate (docs/boundary_layer.md section 12) of start -> result, one value per "
     "design angle; friction is the reliable part, total adds the form drag, which is still being "
     "revised (provisional); '>=': some layer of this member's start or result separates before "
     "the body ends, so its values are lower bounds."

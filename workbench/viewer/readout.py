@@ -3,7 +3,7 @@
 F (the cost F_w, Eqs. 3.32, 3.34, 4.6) and its per-angle parts, G_M per design angle against
 G_crit (Eqs. 3.35–3.40), every constraint with its value (feasible when >= 0, the solver's
 convention), CL (or CY for a keel, whose design angles are leeway) where the case has a wake,
-where the state came from, the boundary-layer drag estimate (docs/theory.md section 12) of
+where the state came from, the boundary-layer drag estimate (docs/boundary_layer.md section 12) of
 an interactive solve, and its latency. Plain strings: viser's
 ``add_markdown`` renders them; the list of constraints is separate (it can be long).
 """
@@ -117,7 +117,7 @@ def state_markdown(
 
 
 def drag_line(drag, several_angles: bool) -> str:
-    """CD friction / form / total of the boundary-layer estimate (docs/theory.md section 12),
+    """CD friction / form / total of the boundary-layer estimate (docs/boundary_layer.md section 12),
     laminar share of the wetted area, and "≥" where some layer separates early; "" without."""
     if not drag:
         return ""

@@ -79,7 +79,7 @@ def member_rows(store: SweepStore, sweep_id: str) -> list[MemberRow]:
 
 #: under a member table with drag columns
 DRAG_NOTE = (
-    "CD: boundary-layer estimate (docs/theory.md section 12) of the member's start → its final "
+    "CD: boundary-layer estimate (docs/boundary_layer.md section 12) of the member's start → its final "
     "iterate, one value per design angle, made when the member ended; friction is the reliable "
     "part, total adds the form drag (provisional); ≥: lower bounds (a layer separates)."
 )

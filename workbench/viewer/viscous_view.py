@@ -1,4 +1,4 @@
-"""The boundary layer in the viewer (docs/theory.md section 12): its per-panel fields as
+"""The boundary layer in the viewer (docs/boundary_layer.md section 12): its per-panel fields as
 colours, its transition and separation lines in the scene, and Cf along the cut.
 
 The estimate belongs to an interactive solve: the session adds it to the state right after
