@@ -5,11 +5,9 @@ points).
 Reference: central finite differences of the scaled objective F/F_ref + w q/q_ref along the
 unit vector of its assembled gradient (the adjoint's dF/dk plus the drag term's) give that
 gradient's norm. The drag term is replaced here by a smooth stand-in (q = 1 + |k|² / m²,
-exact gradient), because the estimate itself is not smooth enough for the check: it still
-jumps by up to 0.1 % of CD_total between shapes a millimetre apart (the form drag's strip
-sampling; 0.8 % before transition and separation were located inside their sample step; see
-docs/boundary_layer.md, "Continuity"), so its own finite-difference gradient is noise at the
-steps where it would be local."""
+exact gradient), so that this test checks the optimiser's assembly alone; the drag
+estimate's own exact gradient along frozen strips is checked against its differences in
+tests/test_drag_gradient.py."""
 
 import numpy as np
 import pytest
@@ -23,10 +21,13 @@ from static_cases import build_case
 class SmoothTerm(DragTerm):
     """q = 1 + |k|² (k in m): a drag term with a known gradient."""
 
+    def paths_of(self, evaluation):
+        return None  # nothing to hold
+
     def value_and_seeds(self, evaluation, seeds=None):
         return 1.0 + float(np.sum(np.asarray(evaluation.k) ** 2)), ()
 
-    def gradient(self, evaluator, evaluation, params=None):
+    def gradient(self, evaluator, evaluation, params=None, paths=None):
         return 2.0 * np.asarray(evaluation.k, dtype=float)
 
 

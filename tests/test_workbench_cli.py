@@ -111,3 +111,22 @@ def test_help_is_complete():
     for command in ("serve", "cases", "optimise"):
         assert command in text
     assert "exits with status 2." in text
+
+
+def test_optimise_with_a_drag_weight_takes_the_exact_gradient(tmp_path):
+    """--drag-weight adds the drag term (its gradient by default the exact one along frozen
+    strips); the run ends and reports the estimate before and after."""
+    out = tmp_path / "out.json"
+    coarse = ("--param", "n_streamwise=24", "--param", "n_girth=10", "--param", "n_control_u=4")
+    proc = run(
+        "optimise", "hpv_fairing", *coarse, "--param", "n_control_v=3", "--drag-weight", "1",
+        "--max-iter", "6", "--json", out, "--quiet",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(out.read_text())
+    assert len(report["k"]) == 12 and report["final"]["n_iter"] == 6
+    assert report["drag"] and "CD" in proc.stdout
+    bad = run(
+        "optimise", "hpv_fairing", "--drag-weight", "1", "--drag-gradient", "complex", "--max-iter", "1"
+    )
+    assert bad.returncode == 2 and "--drag-gradient" in bad.stderr

@@ -228,6 +228,15 @@ def result_of_layers(
     shear_drag = np.where(live, 2.0 * panels.tau_over_rho * mesh.areas * (directions @ axis), 0.0)
     friction = n_images * float(np.sum(shear_drag)) / (speed**2 * s_ref)
     total = n_images * float(np.sum(shear_drag * panels.form_factor)) / (speed**2 * s_ref)
+    if not (np.isfinite(friction) and np.isfinite(total)):
+        broken = sum(not (np.all(np.isfinite(la.theta)) and np.all(np.isfinite(la.cf))) for la in layers)
+        fastest = float(np.max(np.linalg.norm(velocity, axis=1))) / speed
+        raise ValueError(
+            f"the boundary-layer estimate is not finite on this shape (CD_total {total}): the layer "
+            f"broke down on {broken} of {len(layers)} strips, and the surface speed reaches "
+            f"{fastest:.3g} times the freestream; check the shape for a spike, a fold or a "
+            "self-intersection."
+        )
     area = mesh.areas
     wetted = float(area.sum())
     warnings = _warnings(strip_set, layers)
