@@ -72,4 +72,10 @@ def drag_gradient(
         evaluator, evaluation, np.zeros((1, n_f, n)), np.zeros((1, n_f, n, 3)), v_part, geometry
     )
     value = float(np.mean([getattr(r, quantity) for r in results]))
+    if not np.all(np.isfinite(total[0])):
+        raise ValueError(
+            f"the gradient of the drag estimate is not finite on this shape ({quantity} {value:.6g}): a "
+            "layer broke down where the derivative reaches; check the shape for a spike or a fold, or "
+            "use the finite-difference gradient (--drag-gradient fd)."
+        )
     return value, total[0]

@@ -650,8 +650,10 @@ class _Run:
             res, accepted = self.slsqp(min(remaining, DRAG_PATH_CHUNK), "frozen", current)
             remaining = max_iter - self.n_iter
             converged = getattr(res, "status", None) == 0
-            if (converged and accepted <= DRAG_PATH_SETTLED) or remaining <= 0 or not (
-                converged or getattr(res, "status", None) == 9
+            if (
+                (converged and accepted <= DRAG_PATH_SETTLED)
+                or remaining <= 0
+                or not (converged or getattr(res, "status", None) == 9)
             ):
                 return _status_from(res, self.n_iter, max_iter)
             with self.analysing():
@@ -744,7 +746,9 @@ class _Run:
         def on_iteration(xk):
             nonlocal accepted
             k = np.array(xk) * scale
-            self.record(cached.evaluation(k), phase, cached.drag_value(k) if self.has_drag_limit else None)
+            # the drag limit's row is the estimate traced at k, as reported everywhere (the
+            # value SLSQP saw is held on this run's strips: they differ by ~0.1 %)
+            self.record(cached.evaluation(k), phase)
             accepted += 1
             self.check_stop()
 

@@ -92,9 +92,9 @@ def test_the_march_reverse_sweep_matches_its_differences(fairing, transition):
 
         bars = [np.zeros(n) for _ in range(3)]
         march_vjp(
-            st.arc_length, ue, due, div, settings.nu_m2_s, st.start_reason == "stagnation", np.inf, np.inf,
-            st.streamwise, settings.lambda_separation, float(settings.n_crit), theta, amp, tape, state, i_tr,
-            i_sep, theta_bar, shape_bar, cf_bar, at_bar, 0.0, *bars,
+            st.arc_length, ue, due, div, settings.nu_m2_s, st.start_reason == "stagnation",
+            settings.lambda_separation, float(settings.n_crit), theta, amp, tape, state, i_tr, i_sep,
+            theta_bar, shape_bar, cf_bar, at_bar, 0.0, *bars,
         )  # fmt: skip
         d = (
             rng.normal(size=(3, n))
@@ -205,3 +205,33 @@ def test_a_drag_weighted_run_lowers_the_estimate(fairing):
     start = term.value(evaluation)
     end = term.value(evaluator.evaluate(result.k))
     assert end < 0.995 * start
+
+
+def test_the_geometry_bars_match_differences_of_moved_nodes(fairing):
+    """The nodes' bars (the triangulation's ∇λ, normals and corner weights at fixed V) and the
+    areas' bars against differences over random node moves (symmetry-plane nodes kept on
+    their plane), with a trip at 30 % of the length: its station is held with the paths."""
+    case, _, evaluation = fairing
+    settings = ViscousSettings(nu_m2_s=case.problem.flow.nu_m2_s, trip_x_over_l=0.3)
+    sol, mesh = evaluation.solution, evaluation.mesh
+    v = evaluation.fields.velocity[0]
+    kw = {"s_ref_m2": case.s_ref_m2, "symmetry": sol.symmetry, "body_symmetry": case.body_symmetry}
+    result = estimate_viscous_drag(mesh, v, sol.v_inf[0], settings, **kw)
+    rng = np.random.default_rng(3)
+    for quantity in ("cd_total", "laminar_fraction"):
+        _, area_bar, node_bar = drag_bars(
+            mesh, result, v, sol.v_inf[0], settings, symmetry=sol.symmetry,
+            body_symmetry=case.body_symmetry, quantity=quantity,
+        )  # fmt: skip
+        move = rng.normal(size=mesh.nodes.shape) * 1e-3 * mesh.size
+        for plane in sol.symmetry:
+            axis = "xyz".index(plane)
+            move[np.abs(mesh.nodes[:, axis]) <= 1e-9 * mesh.size, axis] = 0.0
+        eps = 1e-5
+        plus, minus = mesh.with_nodes(mesh.nodes + eps * move), mesh.with_nodes(mesh.nodes - eps * move)
+        fd = (
+            getattr(estimate_on_paths(plus, v, sol.v_inf[0], settings, result, **kw), quantity)
+            - getattr(estimate_on_paths(minus, v, sol.v_inf[0], settings, result, **kw), quantity)
+        ) / (2 * eps)
+        exact = float(np.sum(node_bar * move) + area_bar @ ((plus.areas - minus.areas) / (2 * eps)))
+        assert exact == pytest.approx(fd, rel=1e-5)

@@ -100,6 +100,7 @@ class ViscousResult:
     untraced : tuple of (seed panel, reason): seeds that gave no usable strip
     warnings : tuple of str
     timings_s : dict
+    trip_x_m : float [m], the streamwise station of the trip (inf: none)
     """
 
     cd_friction: float
@@ -117,6 +118,7 @@ class ViscousResult:
     untraced: tuple[tuple[int, str], ...] = ()
     warnings: tuple[str, ...] = ()
     timings_s: dict = field(default_factory=dict)
+    trip_x_m: float = np.inf
 
     @property
     def n_strips(self) -> int:
@@ -198,7 +200,17 @@ def estimate_viscous_drag(
     layers = tuple(solved[id(s)] for s in strip_set.strips)
     t2 = time.perf_counter()
     return result_of_layers(
-        mesh, layers, strip_set, velocity, v_inf, settings, s_ref, body, {"fields_s": t1 - t0}, t2 - t1
+        mesh,
+        layers,
+        strip_set,
+        velocity,
+        v_inf,
+        settings,
+        s_ref,
+        body,
+        {"fields_s": t1 - t0},
+        t2 - t1,
+        trip_x,
     )
 
 
@@ -213,6 +225,7 @@ def result_of_layers(
     body: tuple[str, ...],
     timings: dict,
     layers_s: float,
+    trip_x: float = np.inf,
 ) -> ViscousResult:
     """The drag of the solved ``layers`` of one flow (module docstring): panel fields, the
     friction and total sums, warnings. ``body``: the planes whose images are body."""
@@ -268,6 +281,7 @@ def result_of_layers(
             "drag_s": t4 - t3,
             "total_s": sum(timings.values()) + layers_s + t4 - t3,
         },
+        trip_x_m=float(trip_x),
     )
 
 

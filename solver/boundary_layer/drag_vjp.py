@@ -14,10 +14,12 @@ Backwards through what the estimate does forwards:
 
 Held as the forward pass took them: the strips, which panels are crossed and their states
 (the vote of laminar, turbulent and separated samples), the tubes, the clips (R ≥ 1, the
-speed floor), the entry fraction of the rear-stagnation end (it is geometry), and every
-decision of the march. Not differentiated either: the geometry of the triangulation
-(triangle normals and gradients, the corner weights) and the samples' arc lengths, which
-move with the shape; the panel areas are (``area_bar``).
+speed floor 1e-6 max Ue), every decision of the march; and, as the frozen paths hold them,
+the samples' arc lengths, a trip's station and the entry fraction of a rear-stagnation end
+(:mod:`.frozen_paths`; where the rule applies on a moved shape but did not on the paths, the
+entry found on the new mesh is a discrete switch, not differentiated). Differentiated
+besides V: the panel areas (``area_bar``) and the triangulation's geometry at fixed V (its
+∇λ, normals and corner weights: the nodes' bars).
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ from ..mesh import PanelMesh, normalise_symmetry
 from .drag import LAMINAR, SEPARATED, TURBULENT, ViscousResult, _tube_deficit, fill_sweeps, sample_rows
 from .laminar import inverse_speed_integral
 from .layer_vjp import crossing_partials, ludwieg_tillmann_partials, march_vjp
-from .march import StripLayer, ends_at_rear_stagnation, last_panel_start
+from .march import END_THETA_GROWTH, StripLayer, ends_at_rear_stagnation, last_panel_start
 from .settings import ViscousSettings
 from .strips import Strip
 from .tracing import _PLANE_AXIS, SurfaceTriangulation, triangulate_flow
@@ -160,22 +162,12 @@ def drag_bars(
                 shear_bar[n_joined + 2 * n_layers + k],
             ),
             place_bars=(place_bar[k], place_bar[n_layers + k]),
-            trip_x=_trip_x(mesh, axis, settings),
         )
         _sample_fields_vjp(layer.strip, tri, ue_bar, div_bar, corner_v_bar, corner_div_bar, normal_bar)
     field_bar, node_bar = _corner_fields_vjp(
         mesh, geometry, tri, velocity, planes, corner_v_bar, corner_div_bar, normal_bar
     )
     return v_bar + field_bar, area_bar, node_bar
-
-
-def _trip_x(mesh: PanelMesh, axis: np.ndarray, settings: ViscousSettings) -> float:
-    x = mesh.nodes @ axis
-    return (
-        np.inf
-        if settings.trip_x_over_l is None
-        else float(x.min() + settings.trip_x_over_l * (x.max() - x.min()))
-    )
 
 
 def _fill(values: np.ndarray, sweeps) -> np.ndarray:
@@ -204,7 +196,6 @@ def _strip_vjp(
     form_bar: np.ndarray,
     tau_bars: tuple[float, float, float],
     place_bars: tuple[float, float],
-    trip_x: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Bars on one strip's Ue and div_S V from those on its samples' ½ Cf Ue², their tube
     form factors, the transition's and the end's ½ Cf Ue² and the two points' s."""
@@ -244,9 +235,6 @@ def _strip_vjp(
         st.divergence,
         nu,
         st.start_reason == "stagnation",
-        np.inf if settings.trip_arc_length_m is None else float(settings.trip_arc_length_m),
-        trip_x,
-        st.streamwise,
         settings.lambda_separation,
         float(settings.n_crit),
         layer.theta,
@@ -404,7 +392,7 @@ def _end_vjp(layer, settings, rec, at_end_bar, theta_bar, shape_bar, cf_bar, ue_
         at_end_bar[5],
         at_end_bar[6],
     )
-    capped = 2.0 * theta[i - 1] < theta[i]
+    capped = not (theta[i] < END_THETA_GROWTH * theta[i - 1])  # as min(G θ[i−1], θ[i]) picks (NaN: the cap)
     f_bar = at_end_bar[0] + at_end_bar[1] * ds
     if stagnation:
         # ½ Cf Ue² interpolated between the march's values at i − 1 and i (f is geometry)
@@ -424,8 +412,8 @@ def _end_vjp(layer, settings, rec, at_end_bar, theta_bar, shape_bar, cf_bar, ue_
         ue_c_bar += shear_c_bar * (0.5 * c_re * th_c / nu * ue_c**2 + cf_c * ue_c)
         th_bar += shear_c_bar * 0.5 * c_re * ue_c / nu * ue_c**2
     if capped:
-        theta_bar[i - 1] += (1.0 + f) * th_bar
-        f_bar += th_bar * theta[i - 1]
+        theta_bar[i - 1] += (1.0 + f * (END_THETA_GROWTH - 1.0)) * th_bar
+        f_bar += th_bar * (END_THETA_GROWTH - 1.0) * theta[i - 1]
     else:
         theta_bar[i - 1] += (1.0 - f) * th_bar
         theta_bar[i] += f * th_bar
@@ -515,7 +503,8 @@ def _sample_fields_vjp(
     size = np.linalg.norm(v, axis=1)
     inv = 1.0 / np.where(size > 0, size, 1.0)
     u = v * inv[:, None]  # ∂|P v|/∂v = P v / |P v|
-    np.add.at(normal_bar, t, -(ue_bar * normal_part * inv)[:, None] * raw)  # ∂|P v|/∂n = −(v·n) v / |P v|
+    # ∂|P v|/∂n = −(v·n) v / |P v| (its part along n drops out in _corner_fields_vjp)
+    np.add.at(normal_bar, t, -(ue_bar * normal_part * inv)[:, None] * raw)
     for k in range(3):
         np.add.at(corner_v_bar, (t, k), (bary[:, k] * ue_bar)[:, None] * u)
         np.add.at(corner_div_bar, (t, k), bary[:, k] * div_bar)

@@ -62,20 +62,20 @@ def estimate_on_paths(
     """The estimate of ``velocity`` (N, 3) with the strips of ``paths`` (module docstring).
 
     ``mesh`` may be a moved shape of the panels ``paths`` was traced on: the samples keep their
-    arc lengths; the panel areas and the field are the new mesh's.
+    arc lengths, a trip its streamwise station, and a layer that the rear-stagnation rule ended
+    in its last panel on the paths keeps its entry fraction there; the panel areas, the field
+    and the triangulation's geometry are the new mesh's.
     """
     t0 = time.perf_counter()
     s_ref = check_positive("the reference area S_ref", s_ref_m2, "m²")
     v_inf = np.real(np.asarray(v_inf, dtype=float))
-    speed = check_positive("the freestream speed", float(np.linalg.norm(v_inf)), "m/s")
+    check_positive("the freestream speed", float(np.linalg.norm(v_inf)), "m/s")
     planes = normalise_symmetry(symmetry)
     body = planes if body_symmetry is None else normalise_symmetry(body_symmetry)
     velocity = np.real(np.asarray(velocity, dtype=float))
     tri = triangulate_flow(mesh, velocity, planes, settings.step_fraction)
     t1 = time.perf_counter()
-    x = mesh.nodes @ (v_inf / speed)
-    length = float(x.max() - x.min())
-    trip_x = np.inf if settings.trip_x_over_l is None else float(x.min() + settings.trip_x_over_l * length)
+    trip_x = paths.trip_x_m  # held, like the arc lengths: the station the paths were tripped at
 
     def held_entry(layer):
         """Where the strip enters its last panel, as a fraction of that step: held as on the
@@ -102,5 +102,5 @@ def estimate_on_paths(
     strip_set = StripSet(tuple(la.strip for la in layers), paths.untraced, crossed)
     return result_of_layers(
         mesh, layers, strip_set, velocity, v_inf, settings, s_ref, body, {"fields_s": t1 - t0},
-        time.perf_counter() - t1,
+        time.perf_counter() - t1, trip_x,
     )  # fmt: skip
