@@ -41,12 +41,15 @@ DOCS = Path(__file__).resolve().parent
 
 def drag_numbers(term: DragTerm, evaluator: Evaluator, k: np.ndarray) -> dict:
     """F, G_M and the estimate (averaged over the design angles) of the shape k."""
-    e = evaluator.evaluate(k)
     from solver.boundary_layer import layers_of_evaluation
 
-    drag, _ = layers_of_evaluation(
-        e, term.settings.nu_m2_s, term.s_ref_m2, term.body_symmetry, term.settings, None
-    )
+    e = evaluator.evaluate(k)
+    try:
+        drag, _ = layers_of_evaluation(
+            e, term.settings.nu_m2_s, term.s_ref_m2, term.body_symmetry, term.settings, None
+        )
+    except ValueError as exc:  # the estimate refuses a broken shape
+        return {"F": float(e.F), "G_M": float(np.max(e.G_M)), "error": str(exc)}
 
     def mean(q: str) -> float:
         return float(np.mean([getattr(d, q) for d in drag]))
@@ -136,6 +139,9 @@ def markdown(out: dict) -> str:
         ("drag", f"min F/F0 + {out['drag_weight']:g} CD/CD0"),
     ):
         r = out["rows"][name]
+        if "error" in r:
+            lines.append(f"| {label} | {r['F']:.4g} | {r['G_M']:.3f} | (no estimate: {r['error']}) |||||")
+            continue
         change = "" if name == "original" else f" ({100 * (r['cd_total'] / base['cd_total'] - 1):+.1f} %)"
         lines.append(
             f"| {label} | {r['F']:.4f} | {r['G_M']:.3f} | {r['cd_friction']:.5f} | {r['cd_form']:.5f} "
