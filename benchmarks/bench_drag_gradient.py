@@ -1,9 +1,10 @@
 """The exact drag gradient (solver/drag_gradient.py) against one analysis of the same case.
 
-For every built-in case at k = 0: one analysis (``Evaluator.evaluate`` with the Stratford
-parameters held), the drag estimate on it (strips traced), the gradient of CD_total along
-those strips (reverse sweep + the flow adjoint) and, for scale, the adjoint gradient of F and
-G_M. Each time is the median of ``--repeat`` runs after one warm-up, measured one after the
+For every built-in case near k = 0: one analysis (``Evaluator.evaluate`` with the Stratford
+parameters held, of a shape 0.1 mm from the last one along a random direction: what an
+optimiser's step or a finite difference costs), the drag estimate on it (strips traced), the
+gradient of CD_total along those strips (reverse sweep + the flow adjoint) and, for scale, the
+adjoint gradient of F and G_M. Each time is the median of ``--repeat`` runs after one warm-up, measured one after the
 other in the same process; the ratios are to the analysis. The finite-difference gradient it
 replaces costs 2 n_design analyses and estimates (``fd_ratio``, not run).
 
@@ -50,10 +51,12 @@ def bench_case(name: str, repeat: int) -> dict:
 
     gradient(ev, estimate(ev))  # warm-up (numba compiled or loaded from its cache)
     times: dict[str, list[float]] = {"analysis": [], "estimate": [], "drag": [], "functional": []}
-    for _ in range(repeat):
+    rng = np.random.default_rng(0)
+    for r in range(repeat):
         time.sleep(0.2)
+        k = k0 + 1e-4 * (r + 1) * rng.standard_normal(evaluator.n_design) / np.sqrt(evaluator.n_design)
         t0 = time.perf_counter()
-        ev = evaluator.evaluate(k0, held)
+        ev = evaluator.evaluate(k, held)
         t1 = time.perf_counter()
         results = estimate(ev)
         t2 = time.perf_counter()
@@ -74,7 +77,7 @@ def bench_case(name: str, repeat: int) -> dict:
         "drag_gradient_s": round(med["drag"], 4),
         "functional_gradient_s": round(med["functional"], 4),
         "drag_gradient_ratio": round(med["drag"] / med["analysis"], 3),
-        "fd_ratio": 2 * evaluator.n_design * round(1.0 + med["estimate"] / med["analysis"], 3),
+        "fd_ratio": round(2 * evaluator.n_design * (1.0 + med["estimate"] / med["analysis"]), 1),
     }
 
 

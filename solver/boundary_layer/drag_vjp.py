@@ -431,26 +431,37 @@ def _end_vjp(layer, settings, rec, at_end_bar, theta_bar, shape_bar, cf_bar, ue_
 
 def _spreading_vjp(strip: Strip, h_bar: np.ndarray, ue_bar: np.ndarray, div_bar: np.ndarray) -> None:
     """Reverse of :func:`.strips.relative_spreading` (h/h(seed) of Ue and div_S V)."""
-    s, ue, div = strip.arc_length, strip.speeds, strip.divergence
-    hh = strip.spreading
+    _spreading_kernel(
+        strip.arc_length,
+        strip.speeds,
+        strip.divergence,
+        strip.spreading,
+        strip.seed_index,
+        h_bar,
+        ue_bar,
+        div_bar,
+    )
+
+
+@numba.njit(cache=True)
+def _spreading_kernel(s, ue, div, hh, seed_index, h_bar, ue_bar, div_bar):
+    # ln h_i = Λ_i − ln Ue_i − (the same at the seed), Λ_{i+1} = Λ_i + ½ (div_i + div_{i+1}) inv_i
     n = len(s)
     log_bar = h_bar * hh  # ∂/∂(ln h_i − ln h_seed)
-    seed_bar = -log_bar.sum()
-    log_bar = log_bar.copy()
-    log_bar[strip.seed_index] += seed_bar
-    # ln h_i = Λ_i − ln Ue_i, Λ_{i+1} = Λ_i + ½ (div_i + div_{i+1}) inv_i
-    ue_bar -= log_bar / ue
-    acc = np.cumsum(log_bar[::-1])[::-1]  # Σ_{j ≥ i} bar_j: the bar of Λ_i
-    for i in range(n - 1):
-        g = acc[i + 1]
-        if g == 0.0:
+    log_bar[seed_index] -= np.sum(log_bar)
+    for i in range(n):
+        ue_bar[i] -= log_bar[i] / ue[i]
+    acc = 0.0  # Σ_{j > i} log_bar_j: the bar of Λ_{i+1}
+    for i in range(n - 2, -1, -1):
+        acc += log_bar[i + 1]
+        if acc == 0.0:
             continue
         ds = s[i + 1] - s[i]
-        inv = inverse_speed_integral(ue[i], ue[i + 1], ds)
-        div_bar[i] += 0.5 * inv * g
-        div_bar[i + 1] += 0.5 * inv * g
-        inv_bar = 0.5 * (div[i] + div[i + 1]) * g
         u0, u1 = ue[i], ue[i + 1]
+        inv = inverse_speed_integral(u0, u1, ds)
+        div_bar[i] += 0.5 * inv * acc
+        div_bar[i + 1] += 0.5 * inv * acc
+        inv_bar = 0.5 * (div[i] + div[i + 1]) * acc
         if abs(u1 - u0) <= 1e-9 * (u0 + u1):
             d = -2.0 * ds / (u0 + u1) ** 2
             ue_bar[i] += inv_bar * d
