@@ -235,3 +235,25 @@ def test_the_geometry_bars_match_differences_of_moved_nodes(fairing):
         ) / (2 * eps)
         exact = float(np.sum(node_bar * move) + area_bar @ ((plus.areas - minus.areas) / (2 * eps)))
         assert exact == pytest.approx(fd, rel=1e-5)
+
+
+def test_the_bars_reach_through_the_fill_of_uncrossed_panels(fairing):
+    """With 6 strips, 112 of the 240 panels are crossed by none and take their neighbours'
+    means: the bars pass back through that fill (measured 4e-8 against the differences)."""
+    case, _, evaluation = fairing
+    settings = ViscousSettings(nu_m2_s=case.problem.flow.nu_m2_s, max_strips=6)
+    sol, v = evaluation.solution, evaluation.fields.velocity[0]
+    kw = {"s_ref_m2": case.s_ref_m2, "symmetry": sol.symmetry, "body_symmetry": case.body_symmetry}
+    result = estimate_viscous_drag(evaluation.mesh, v, sol.v_inf[0], settings, **kw)
+    assert (~result.panels.is_crossed).sum() > 50
+    d = np.random.default_rng(1).normal(size=v.shape) * np.linalg.norm(v, axis=1, keepdims=True)
+    for quantity in ("cd_total", "laminar_fraction"):
+        v_bar, _, _ = drag_bars(
+            evaluation.mesh, result, v, sol.v_inf[0], settings, symmetry=sol.symmetry,
+            body_symmetry=case.body_symmetry, quantity=quantity,
+        )  # fmt: skip
+        eps = 1e-7
+        plus = estimate_on_paths(evaluation.mesh, v + eps * d, sol.v_inf[0], settings, result, **kw)
+        minus = estimate_on_paths(evaluation.mesh, v - eps * d, sol.v_inf[0], settings, result, **kw)
+        fd = (getattr(plus, quantity) - getattr(minus, quantity)) / (2 * eps)
+        assert float(np.sum(v_bar * d)) == pytest.approx(fd, rel=1e-5)

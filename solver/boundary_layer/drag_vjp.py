@@ -184,7 +184,7 @@ def _unfill(bar: np.ndarray, sweeps) -> np.ndarray:
         share = bar[:, todo] / count  # (k_rows, n_todo)
         bar[:, todo] = 0.0
         for j in range(nbr.shape[1]):
-            np.add.at(bar, (slice(None), nbr[:, j]), share * ok[:, j])
+            np.add.at(bar.T, nbr[:, j], (share * ok[:, j]).T)  # bar.T: a view, added in place
     return bar
 
 
@@ -517,8 +517,8 @@ def _sample_fields_vjp(
     # ∂|P v|/∂n = −(v·n) v / |P v| (its part along n drops out in _corner_fields_vjp)
     np.add.at(normal_bar, t, -(ue_bar * normal_part * inv)[:, None] * raw)
     for k in range(3):
-        np.add.at(corner_v_bar, (t, k), (bary[:, k] * ue_bar)[:, None] * u)
-        np.add.at(corner_div_bar, (t, k), bary[:, k] * div_bar)
+        np.add.at(corner_v_bar[:, k], t, (bary[:, k] * ue_bar)[:, None] * u)  # views: in place
+        np.add.at(corner_div_bar[:, k], t, bary[:, k] * div_bar)
 
 
 def _corner_fields_vjp(
