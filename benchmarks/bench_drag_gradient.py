@@ -5,8 +5,9 @@ parameters held, of a shape 0.1 mm from the last one along a random direction: w
 optimiser's step or a finite difference costs), the drag estimate on it (strips traced), the
 gradient of CD_total along those strips (reverse sweep + the flow adjoint) and, for scale, the
 adjoint gradient of F and G_M. Each time is the median of ``--repeat`` runs after one
-warm-up, measured one after the other in the same process; the ratios are to the analysis. The finite-difference gradient it
-replaces costs 2 n_design analyses and estimates (``fd_ratio``, not run).
+warm-up, measured one after the other in the same process; the ratios are to the analysis.
+The finite-difference gradient it replaces costs 2 n_design analyses and estimates
+(``fd_ratio``, not run).
 
     python benchmarks/bench_drag_gradient.py [--cases hpv_fairing bulb_keel] [--repeat 3]
 
