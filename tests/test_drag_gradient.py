@@ -257,3 +257,26 @@ def test_the_bars_reach_through_the_fill_of_uncrossed_panels(fairing):
         minus = estimate_on_paths(evaluation.mesh, v - eps * d, sol.v_inf[0], settings, result, **kw)
         fd = (getattr(plus, quantity) - getattr(minus, quantity)) / (2 * eps)
         assert float(np.sum(v_bar * d)) == pytest.approx(fd, rel=1e-5)
+
+
+def test_the_laminar_fraction_gradient_over_the_control_points(fairing):
+    """d(laminar fraction)/dk against differences of the frozen-path estimate (measured
+    2e-8 … 8e-4 over the coarse fairing's 12 control points)."""
+    case, evaluator, evaluation = fairing
+    settings = ViscousSettings(nu_m2_s=case.problem.flow.nu_m2_s)
+    _, base = layers_of_evaluation(evaluation, settings.nu_m2_s, case.s_ref_m2, case.body_symmetry, settings)
+    _, grad = drag_gradient(
+        evaluator, evaluation, settings, s_ref_m2=case.s_ref_m2, body_symmetry=case.body_symmetry,
+        quantity="laminar_fraction", results=base,
+    )  # fmt: skip
+    term = DragTerm(
+        case.s_ref_m2, settings, quantity="laminar_fraction", weight=1.0, body_symmetry=case.body_symmetry
+    )
+    h = 1e-3
+    for i in (0, 4):
+        k = np.zeros(evaluator.n_design)
+        k[i] = h
+        fd = (
+            term.value(evaluator.evaluate(k), paths=base) - term.value(evaluator.evaluate(-k), paths=base)
+        ) / (2 * h)
+        assert grad[i] == pytest.approx(fd, rel=3e-3), i
