@@ -35,8 +35,11 @@ the story above (``execute``: start point, ``free_phase``, ``freeze``, ``frozen_
 ``_ScaledProblem`` is SLSQP's view of one frozen-parameter problem.
 
 Optionally (``drag``, :class:`solver.drag_objective.DragTerm`) the boundary-layer drag or
-laminar fraction joins the objective as a weighted term and/or bounds a constraint; its
-gradient is by finite differences (n_design analyses per gradient: see that module).
+laminar fraction joins the objective as a weighted term and/or bounds a constraint. Its
+gradient is by default the exact one along the strips of each SLSQP run's start, which the
+term is evaluated on over that run; the frozen phase then runs in chunks of at most
+DRAG_PATH_CHUNK iterations, the strips traced anew after each (``frozen_phase``; the
+finite-difference method traces every shape anew and runs in one piece).
 """
 
 from __future__ import annotations
@@ -315,7 +318,8 @@ def optimise(
         inside it (and only there: never while an iterate is being recorded) the caller may
         raise :class:`StopRequested` asynchronously to stop within an analysis
     drag : a :class:`solver.drag_objective.DragTerm`: the boundary-layer CD_total or laminar
-        fraction as a weighted objective term and/or a constraint (finite-difference gradient)
+        fraction as a weighted objective term and/or a constraint (its gradient exact along
+        frozen strips by default, held over each SLSQP run; see that module)
     protocol : "restart" (phase 1 until the parameters settle, phase 2 from the original
         shape with them frozen) or "continue" (see the module docstring)
     settle_tol : the relative parameter change below which phase 1 counts as settled
