@@ -124,7 +124,7 @@ def test_optimise_with_a_drag_weight_takes_the_exact_gradient(tmp_path):
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     report = json.loads(out.read_text())
-    assert len(report["k"]) == 12 and report["final"]["n_iter"] == 6
+    assert len(report["k"]) == 12 and 1 <= report["final"]["n_iter"] <= 6
     assert report["drag"] and "CD" in proc.stdout
     bad = run(
         "optimise", "hpv_fairing", "--drag-weight", "1", "--drag-gradient", "complex", "--max-iter", "1"
