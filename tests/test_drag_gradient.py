@@ -280,3 +280,41 @@ def test_the_laminar_fraction_gradient_over_the_control_points(fairing):
             term.value(evaluator.evaluate(k), paths=base) - term.value(evaluator.evaluate(-k), paths=base)
         ) / (2 * h)
         assert grad[i] == pytest.approx(fd, rel=3e-3), i
+
+
+def test_the_reverse_of_heuns_substeps_matches_differences():
+    """head_integrate_vjp (Heun's sub-steps of Head's equations, by hand) against central
+    differences of head_integrate, the sub-step count held: 200 random turbulent states
+    (θ 3e-5 … 3e-3 m, H 1.3 … 2.3, Ue', div_S V of either sign). Measured: 1.1e-6."""
+    from solver.boundary_layer.layer_vjp import head_integrate_vjp
+    from solver.boundary_layer.turbulent import head_h1, head_integrate, head_substeps
+
+    rng = np.random.default_rng(0)
+    nu = 1.5e-5
+    for _ in range(200):
+        th = 10 ** rng.uniform(-4.5, -2.5)
+        x = np.array(
+            [
+                th,
+                th * head_h1(rng.uniform(1.3, 2.3)),
+                *rng.uniform(5, 30, 2),
+                *rng.normal(0, 20, 2),
+                *rng.normal(0, 3, 2),
+            ]
+        )
+        ds = 10 ** rng.uniform(-3, -1.3)
+        n_sub = head_substeps(*x, ds)
+        bar = rng.normal(size=2)
+        bars, ds_bar = head_integrate_vjp(*x, ds, nu, n_sub, *bar)
+        fd = np.empty(9)
+        for j in range(9):
+            step = 1e-6 * (abs(x[j]) if j < 8 else ds) + (1e-6 * x[2] if j in (4, 5) else 0.0)
+            plus, minus = np.append(x, ds), np.append(x, ds)
+            plus[j] += step
+            minus[j] -= step
+            fd[j] = (
+                bar
+                @ (np.array(head_integrate(*plus, nu, n_sub)) - np.array(head_integrate(*minus, nu, n_sub)))
+                / (2 * step)
+            )
+        assert np.allclose(np.append(bars, ds_bar), fd, rtol=1e-4, atol=1e-5 * np.abs(fd).max())

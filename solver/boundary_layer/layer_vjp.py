@@ -11,10 +11,10 @@ Every discrete decision is held as the march took it: the sample where a transit
 separation fires, the criterion, the count of Heun sub-steps, the clips. Inside those the
 estimate is smooth, and its derivative is the one computed here. The closed-form relations
 (Thwaites' fits, Ludwieg–Tillmann, Head's H1(H), the interpolation to the transition point,
-Michel's criterion) are differentiated by hand; one Thwaites step, one Head step with its
-sub-step count held and the e^N envelope's growth in H by central differences of the compiled
-functions themselves (relative step 1e-6: a relative error near 1e-9, far below what the
-gradient is used for), so the derivative cannot drift from the function it differentiates.
+Michel's criterion, Heun's sub-steps of Head's equations with their count held) are
+differentiated by hand; one Thwaites step and the e^N envelope's growth in H by central
+differences of the compiled functions themselves (relative step 1e-6: a relative error near
+1e-9, far below what the gradient is used for).
 """
 
 from __future__ import annotations
@@ -36,9 +36,9 @@ from .turbulent import (
     _H1_FLOOR,
     H1_BRANCH,
     H_AFTER_TRANSITION,
+    _rates,
     head_h1,
     head_h_of_h1,
-    head_integrate,
     head_substeps,
     ludwieg_tillmann,
 )
@@ -129,22 +129,89 @@ def thwaites_step_partials(theta2, ue0, ue1, div0, div1, ds, nu, rate_scale, out
 
 
 @numba.njit(cache=True)
-def head_step_partials(theta, y, ue0, ue1, due0, due1, d0, d1, ds, nu, n_sub, rate_scale, out):
-    """∂(θ₁, y₁)/∂(θ, y, ue0, ue1, due0, due1, d0, d1) of :func:`.turbulent.head_integrate`
-    with ``n_sub`` held, into out (2, 8)."""
-    x = np.array([theta, y, ue0, ue1, due0, due1, d0, d1])
-    spread = rate_scale / max(0.5 * (ue0 + ue1), 1e-300)
-    scales = np.array([theta, y, ue0, ue1, rate_scale, rate_scale, spread, spread])
-    for j in range(8):
-        h = _step(x[j], scales[j])
-        xp = x.copy()
-        xm = x.copy()
-        xp[j] += h
-        xm[j] -= h
-        tp, yp = head_integrate(xp[0], xp[1], xp[2], xp[3], xp[4], xp[5], xp[6], xp[7], ds, nu, n_sub)
-        tm, ym = head_integrate(xm[0], xm[1], xm[2], xm[3], xm[4], xm[5], xm[6], xm[7], ds, nu, n_sub)
-        out[0, j] = (tp - tm) / (2.0 * h)
-        out[1, j] = (yp - ym) / (2.0 * h)
+def _rates_vjp(theta, y, ue, due, d, nu, bt, by):
+    """Bars on (θ, y, Ue, Ue', D) of :func:`.turbulent._rates` from those (bt, by) on its two
+    rates (dθ/ds, d(θH1)/ds), the clips held."""
+    h1 = y / theta
+    h = head_h_of_h1(h1)
+    dh = shape_of_h1_slope(h1)
+    re = ue * theta / nu
+    c_h, c_re = ludwieg_tillmann_partials(h, re)
+    e_slope = 0.0306 * -0.6169 * (h1 - 3.0) ** -1.6169 if h1 - 3.0 > 1e-6 else 0.0
+    dh1_dtheta, dh1_dy = -y / (theta * theta), 1.0 / theta
+    rt_h = 0.5 * c_h - theta * due / ue
+    b_theta = bt * (0.5 * c_re * ue / nu - (h + 1.0) * due / ue - d + rt_h * dh * dh1_dtheta)
+    b_theta += by * e_slope * dh1_dtheta
+    b_y = bt * rt_h * dh * dh1_dy + by * (e_slope * dh1_dy - d)
+    b_ue = bt * (0.5 * c_re * theta / nu + (h + 1.0) * theta * due / (ue * ue))
+    b_due = -bt * (h + 1.0) * theta / ue
+    b_d = -bt * theta - by * y
+    return b_theta, b_y, b_ue, b_due, b_d
+
+
+@numba.njit(cache=True)
+def head_integrate_vjp(theta, y, ue0, ue1, due0, due1, d0, d1, ds, nu, n_sub, b_theta, b_y):
+    """Reverse of :func:`.turbulent.head_integrate` (Heun's sub-steps, the clips held): the bars
+    (8,) on (θ, y, Ue0, Ue1, Ue'0, Ue'1, D0, D1) and on ds, from (b_theta, b_y) on its end."""
+    h = ds / n_sub
+    states = np.empty((n_sub + 1, 2))
+    states[0, 0], states[0, 1] = theta, y
+    for k in range(n_sub):  # the forward sub-steps again, their starts kept
+        f0, f1 = k / n_sub, (k + 1) / n_sub
+        th, yy = states[k, 0], states[k, 1]
+        r1t, r1y = _rates(th, yy, ue0 + f0 * (ue1 - ue0), due0 + f0 * (due1 - due0), d0 + f0 * (d1 - d0), nu)
+        tp = max(th + h * r1t, 1e-12)
+        yp = max(yy + h * r1y, _H1_FLOOR * tp)
+        r2t, r2y = _rates(tp, yp, ue0 + f1 * (ue1 - ue0), due0 + f1 * (due1 - due0), d0 + f1 * (d1 - d0), nu)
+        states[k + 1, 0] = max(th + 0.5 * h * (r1t + r2t), 1e-12)
+        states[k + 1, 1] = max(yy + 0.5 * h * (r1y + r2y), _H1_FLOOR * states[k + 1, 0])
+    out = np.zeros(8)
+    b_h = 0.0
+    bt, byy = b_theta, b_y
+    for k in range(n_sub - 1, -1, -1):
+        f0, f1 = k / n_sub, (k + 1) / n_sub
+        th, yy = states[k, 0], states[k, 1]
+        ua, ga, da = ue0 + f0 * (ue1 - ue0), due0 + f0 * (due1 - due0), d0 + f0 * (d1 - d0)
+        ub, gb, db = ue0 + f1 * (ue1 - ue0), due0 + f1 * (due1 - due0), d0 + f1 * (d1 - d0)
+        r1t, r1y = _rates(th, yy, ua, ga, da, nu)
+        tp_raw = th + h * r1t
+        tp = max(tp_raw, 1e-12)
+        yp_raw = yy + h * r1y
+        yp = max(yp_raw, _H1_FLOOR * tp)
+        r2t, r2y = _rates(tp, yp, ub, gb, db, nu)
+        theta_raw = th + 0.5 * h * (r1t + r2t)
+        theta_new = max(theta_raw, 1e-12)
+        y_raw = yy + 0.5 * h * (r1y + r2y)
+        # the end's clips
+        if y_raw < _H1_FLOOR * theta_new:
+            bt += _H1_FLOOR * byy
+            byy = 0.0
+        if theta_raw < 1e-12:
+            bt = 0.0
+        b_th, b_yy = bt, byy  # to the sub-step's start, through its identity part
+        b_r1t = b_r2t = 0.5 * h * bt
+        b_r1y = b_r2y = 0.5 * h * byy
+        b_h += 0.5 * (r1t + r2t) * bt + 0.5 * (r1y + r2y) * byy
+        b_tp, b_yp, b_ub, b_gb, b_db = _rates_vjp(tp, yp, ub, gb, db, nu, b_r2t, b_r2y)
+        if yp_raw < _H1_FLOOR * tp:
+            b_tp += _H1_FLOOR * b_yp
+        else:
+            b_yy += b_yp
+            b_r1y += h * b_yp
+            b_h += r1y * b_yp
+        if tp_raw >= 1e-12:
+            b_th += b_tp
+            b_r1t += h * b_tp
+            b_h += r1t * b_tp
+        a_t, a_y, b_ua, b_ga, b_da = _rates_vjp(th, yy, ua, ga, da, nu, b_r1t, b_r1y)
+        b_th += a_t
+        b_yy += a_y
+        for j, (bar_a, bar_b) in enumerate(((b_ua, b_ub), (b_ga, b_gb), (b_da, b_db))):
+            out[2 + 2 * j] += (1.0 - f0) * bar_a + (1.0 - f1) * bar_b
+            out[3 + 2 * j] += f0 * bar_a + f1 * bar_b
+        bt, byy = b_th, b_yy
+    out[0], out[1] = bt, byy
+    return out, b_h / n_sub
 
 
 @numba.njit(cache=True)
@@ -231,11 +298,9 @@ def march_vjp(
             continue
         if turbulent_here and laminar_here:
             ab = at_transition_bar if i == last_transition else np.zeros(6)
-            _transition_vjp(
-                i, s, ue, due, div, nu, tape, amplification, lambda_sep, n_crit, ab, rate_scale, b, g
-            )
+            _transition_vjp(i, s, ue, due, div, nu, tape, amplification, lambda_sep, n_crit, ab, b, g)
         elif turbulent_here and i > 0:
-            _head_step_vjp(i, s, ue, due, div, nu, theta, tape, rate_scale, b, g)
+            _head_step_vjp(i, s, ue, due, div, nu, theta, tape, b, g)
         if laminar_here:
             _laminar_step_vjp(i, s, ue, due, div, nu, tape, from_stagnation, rate_scale, b, g)
     ue_bar += g[UE]
@@ -280,29 +345,20 @@ def _turbulent_outputs_vjp(i, th, y, state, ue, nu, theta_bar, shape_bar, cf_bar
 
 
 @numba.njit(cache=True)
-def _head_bars(b_th, b_y, th, y, ue0, ue1, due0, due1, div0, div1, ds, nu, rate_scale, ds_scale):
+def _head_bars(b_th, b_y, th, y, ue0, ue1, due0, due1, div0, div1, ds, nu):
     """The bars (8,) on (θ, y, Ue0, Ue1, Ue'0, Ue'1, D0, D1) of one Head step from those on its
-    end (b_th, b_y), the sub-step count held; and d(b·end)/d(ds) (differences on the scale
-    ``ds_scale``: the sample step, of which ds may be a vanishing part)."""
+    end (b_th, b_y), the sub-step count held, and the bar on ds (div0, div1: div_S V, D = div/Ue)."""
     d0, d1 = div0 / ue0, div1 / ue1
     n_sub = head_substeps(th, y, ue0, ue1, due0, due1, d0, d1, ds)
-    jac = np.empty((2, 8))
-    head_step_partials(th, y, ue0, ue1, due0, due1, d0, d1, ds, nu, n_sub, rate_scale, jac)
-    out = np.empty(8)
-    for j in range(8):
-        out[j] = b_th * jac[0, j] + b_y * jac[1, j]
-    h_r = _step(ds, ds_scale)
-    tp, yp = head_integrate(th, y, ue0, ue1, due0, due1, d0, d1, ds + h_r, nu, n_sub)
-    tm, ym = head_integrate(th, y, ue0, ue1, due0, due1, d0, d1, ds - h_r, nu, n_sub)
-    return out, (b_th * (tp - tm) + b_y * (yp - ym)) / (2.0 * h_r)
+    return head_integrate_vjp(th, y, ue0, ue1, due0, due1, d0, d1, ds, nu, n_sub, b_th, b_y)
 
 
 @numba.njit(cache=True)
-def _head_step_vjp(i, s, ue, due, div, nu, theta, tape, rate_scale, b, g):
+def _head_step_vjp(i, s, ue, due, div, nu, theta, tape, b, g):
     """The turbulent step from sample i − 1 to i."""
     bars, _ = _head_bars(
         b[TH, i], b[Y, i], theta[i - 1], tape[i - 1, 1], ue[i - 1], ue[i], due[i - 1], due[i], div[i - 1],
-        div[i], s[i] - s[i - 1], nu, rate_scale, s[i] - s[i - 1],
+        div[i], s[i] - s[i - 1], nu,
     )  # fmt: skip
     b[TH, i - 1] += bars[0]
     b[Y, i - 1] += bars[1]
@@ -315,7 +371,7 @@ def _head_step_vjp(i, s, ue, due, div, nu, theta, tape, rate_scale, b, g):
 
 
 @numba.njit(cache=True)
-def _transition_vjp(i, s, ue, due, div, nu, tape, amplification, lambda_sep, n_crit, ab, rate_scale, b, g):
+def _transition_vjp(i, s, ue, due, div, nu, tape, amplification, lambda_sep, n_crit, ab, b, g):
     """The transition inside the step before sample i: the laminar layer interpolated to the
     point at the fraction f (θ, λ, Ue, Ue', div), Head's layer from there with H = 1.4, the
     TRANSITION_FIELDS there (bars ``ab``), and f itself from the criterion's quantity."""
@@ -336,7 +392,7 @@ def _transition_vjp(i, s, ue, due, div, nu, tape, amplification, lambda_sep, n_c
     h1_start = head_h1(H_AFTER_TRANSITION)
     bars, d_rest = _head_bars(
         b[TH, i], b[Y, i], th_tr, th_tr * h1_start, ue_tr, ue[i], due_tr, due[i], div_tr, div[i],
-        (1.0 - f) * ds, nu, rate_scale, ds,
+        (1.0 - f) * ds, nu,
     )  # fmt: skip
     b_f = -ds * d_rest
     b_thtr = bars[0] + bars[1] * h1_start
