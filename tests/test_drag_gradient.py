@@ -193,8 +193,8 @@ def test_a_bad_gradient_method_is_refused():
 
 def test_a_drag_weighted_run_lowers_the_estimate(fairing):
     """F/F0 + CD/CD0 with the exact gradient, its strips held per SLSQP run: 20 iterations
-    lower the estimate traced anew at the last shape (measured −1.2 %; the full run, 132
-    iterations, ends at −3.0 % where minimising F alone gives −0.5 %: docs/boundary_layer.md)."""
+    lower the estimate traced anew at the last shape (measured −1.2 %; the full run, 274
+    iterations, ends at −3.3 % where minimising F alone gives −0.5 %: docs/boundary_layer.md)."""
     from solver.optimise import optimise
 
     case, evaluator, evaluation = fairing
