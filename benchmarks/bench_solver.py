@@ -126,6 +126,7 @@ def time_one_case(body: str, n: int, dense_max: int) -> dict:
         "n_wake_panels": 0 if wake is None else wake.n_panels,
         "wall_s": round(wall, 3),
         **{k: round(t[k], 3) for k in ("assembly_s", "factor_s", "solve_s", "near_field_s", "closure_s")},
+        "closure": t["closure"],
         "iterations": t["iterations"],
         "residual": t["residual"],
         "rtol": t["rtol"],

@@ -7,8 +7,10 @@ The same folded system as :func:`solver.flow.assemble_system`,
 never formed: A_off μ is the FMM sum of the quadrature dipoles of every panel and image
 (:mod:`solver.far_field`) plus the sparse near-field correction C = exact − quadrature
 (:mod:`solver.near_field`); d is the closure diagonal d_j = 1 − Σ_{i≠j} A_ji of
-:mod:`solver.influence`, computed as 1 − A_off 1 (one more FMM sum, so that the fast operator
-equals the dense one up to the far-field error); W (N, G) holds the exact wake columns, one per
+:mod:`solver.influence`, from the winding number on a closed body
+(:mod:`solver.closure_identity`, exact and O(N)), else computed as 1 − A_off 1 (one more FMM
+sum at the accurate precision, so that the fast operator equals the dense one up to the
+far-field error); W (N, G) holds the exact wake columns, one per
 distinct (upper, lower) trailing-edge pair, and F (G, N) the Kutta fold (+1 upper, −1 lower).
 
 GMRES (scipy) solves it, left-preconditioned by ``SMOOTHING_STEPS`` + 1 steps of a Richardson
@@ -46,6 +48,7 @@ import numpy as np
 import scipy.sparse
 import scipy.sparse.linalg
 
+from .closure_identity import closed_body_diagonal
 from .far_field import FMM_EPS, FMM_EPS_ACCURATE, FarField, quadrature_dipoles
 from .influence import assemble_panel_influence
 from .mesh import PanelMesh
@@ -111,10 +114,16 @@ class FastOperator:
         t1 = time.perf_counter()
         self.wake_columns, self.wake_fold = _wake_columns(mesh, symmetry, wake)
         t2 = time.perf_counter()
-        # the row sums decide the diagonal: a sum of N terms of either sign whose result is
-        # O(1/2), so FMM3D's absolute error shows fully; taken with the accurate sums
-        ones = np.ones((1, n))
-        self.diagonal = 1.0 - (self.far.apply(ones, FMM_EPS_ACCURATE)[0] + self.correction @ ones[0])
+        # the closure diagonal: from the winding number on a closed body (exact, O(N)); else
+        # from the row sums, a sum of N terms of either sign whose result is O(1/2), so FMM3D's
+        # absolute error shows fully: taken with the accurate sums
+        diagonal = closed_body_diagonal(mesh, symmetry)
+        #: how the diagonal was found: "winding" (solver.closure_identity) or "row_sums"
+        self.closure = "winding" if diagonal is not None else "row_sums"
+        if diagonal is None:
+            ones = np.ones((1, n))
+            diagonal = 1.0 - (self.far.apply(ones, FMM_EPS_ACCURATE)[0] + self.correction @ ones[0])
+        self.diagonal = diagonal
         t3 = time.perf_counter()
         self.timings_s = {"near_field_s": t1 - t0, "wake_columns_s": t2 - t1, "closure_s": t3 - t2}
 

@@ -230,6 +230,7 @@ def solve_flow(
             rtol=system.rtol,
             fmm_sources=operator.far.n_sources,
             near_pairs=operator.near.n_pairs,
+            closure=operator.closure,
         )
     t3 = time.perf_counter()
     if not np.all(np.isfinite(mu)):
