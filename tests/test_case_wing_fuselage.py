@@ -500,14 +500,28 @@ def test_laminar_length_defaults_are_the_streamline_integrals(case, jm, region_e
     ]
     values = [laminar_length(lines[0], par.x_m, par.v_max)]
     # the wing streamline starts at the leading edge already downstream of the region's x_m (the
-    # root's suction peak): integrate it to its own recovery start, its speed maximum
-    wing = lines[1]
-    assert wing.points[:, 0].min() > par.x_m
-    near = wing.arc_length <= wing.arc_length[0] + 0.25 * P.wing_root_chord_m
-    j = int(np.argmax(np.where(near, wing.speeds, -np.inf)))
-    q = (wing.speeds / par.v_max) ** 5
-    values.append(float(np.sum(0.5 * (q[:j] + q[1 : j + 1]) * np.diff(wing.arc_length[: j + 1]))))
-    assert values[0] > values[1]  # maximum at the fuselage, minimum at the wing
+    # root's suction peak): integrate it to its own recovery start, its speed maximum. That
+    # integral is one or two tracer steps through the leading edge's acceleration, from where
+    # the trace leaves the attachment line: 0.012-0.018 m as the step goes from 0.2 to 0.05
+    # panel diameters (measured), and a rounding change in the velocities moves it within that
+    # range. The median over those resolutions is the stable number the default is checked on.
+    assert lines[1].points[:, 0].min() > par.x_m
+    wing_values = []
+    for step in (0.2, 0.15, 0.1, 0.07, 0.05):
+        wing = trace_streamline(
+            pr.mesh,
+            e.fields.velocity[1],
+            seed_wing,
+            speed=pr.flow.speed_m_s,
+            symmetry=pr.symmetry,
+            step_fraction=step,
+        )
+        near = wing.arc_length <= wing.arc_length[0] + 0.25 * P.wing_root_chord_m
+        j = int(np.argmax(np.where(near, wing.speeds, -np.inf)))
+        q = (wing.speeds / par.v_max) ** 5
+        wing_values.append(float(np.sum(0.5 * (q[:j] + q[1 : j + 1]) * np.diff(wing.arc_length[: j + 1]))))
+    values.append(float(np.median(wing_values)))
+    assert values[0] > max(wing_values)  # maximum at the fuselage, minimum at the wing
     assert P.laminar_length_fuselage_m == pytest.approx(values[0], rel=0.15)
     assert P.laminar_length_wing_m == pytest.approx(values[1], rel=0.25)
 
