@@ -35,6 +35,7 @@ from .wake import Wake
 
 if TYPE_CHECKING:
     from .dense_update import DenseUpdater
+    from .fit_update import FitUpdater
 
 #: Nearest a half-body node may come to its symmetry plane, as a fraction of where it started.
 PLANE_CLEARANCE = 0.02
@@ -133,6 +134,8 @@ class Evaluator:
                 )
             self.__dict__["stencil"] = stencil  # fills the cached property below
         self.dense_updater: DenseUpdater | None = None
+        #: the surface fit redone where the shape moved (with the incremental solves)
+        self.fit_updater: FitUpdater | None = None
         #: the flow solver path ("auto", "dense" or "fmm"; see solver.flow.solve_flow)
         self.solver = "auto"
 
@@ -140,8 +143,10 @@ class Evaluator:
         """Solve each shape from the last one's matrices (:mod:`solver.dense_update`): for
         interactive moves, where consecutive shapes differ in one patch."""
         from .dense_update import DenseUpdater
+        from .fit_update import FitUpdater
 
         self.dense_updater = DenseUpdater()
+        self.fit_updater = FitUpdater(self.stencil, self.problem.mesh.panels)
 
     # --- fixed for the whole optimisation ------------------------------------------------
     @cached_property
@@ -219,7 +224,10 @@ class Evaluator:
             dense_updater=self.dense_updater,
         )
         t1 = time.perf_counter()
-        fields = surface_fields(solution, self.stencil)
+        fit = None
+        if self.fit_updater is not None:
+            fit = self.fit_updater.weights_and_heights(mesh.nodes, mesh.centroids, mesh.normals)
+        fields = surface_fields(solution, self.stencil, fit=fit)
         cost, densities = self._cost(mesh, fields)
         strat, params, g_edges = None, None, np.zeros(0)
         if p.stratford is not None:

@@ -175,12 +175,15 @@ def fit_points(nodes, centroids, normals, stencil: Stencil, heights=None):
     return c + POSITION_DEPTH_FRACTION * eta[:, None] * nrm
 
 
-def weights_at_points(points, normals, stencil: Stencil) -> np.ndarray:
-    """W (N, K, 3) of the fit with the values at ``points`` (see :func:`polynomial_weights`)."""
+def weights_at_points(points, normals, stencil: Stencil, rows=None, out=None) -> np.ndarray:
+    """W (N, K, 3) of the fit with the values at ``points`` (see :func:`polynomial_weights`).
+
+    ``rows``, ``out``: real inputs only: recompute the fits of the panels ``rows`` alone, in
+    ``out`` (N, K, 3) (the other rows kept: :mod:`solver.fit_update`)."""
     q = _polynomial(stencil)
     s, nrm = np.asarray(points), np.asarray(normals)
     if not (np.iscomplexobj(s) or np.iscomplexobj(nrm)):  # the same fit in a numba loop
-        out = np.zeros(stencil.neighbour_idx.shape + (3,))
+        out = np.zeros(stencil.neighbour_idx.shape + (3,)) if out is None else out
         fit_weights_kernel(
             np.ascontiguousarray(s, dtype=float),
             np.ascontiguousarray(nrm, dtype=float),
@@ -189,9 +192,12 @@ def weights_at_points(points, normals, stencil: Stencil) -> np.ndarray:
             stencil.neighbour_signs,
             float(REGULARISATION),
             float(WEIGHT_POWER),
+            np.arange(stencil.n_panels) if rows is None else np.asarray(rows, dtype=np.int64),
             out,
         )
         return out
+    if rows is not None or out is not None:
+        raise ValueError("weights_at_points recomputes chosen rows for real inputs only.")
     dtype = np.result_type(s.dtype, nrm.dtype, float)
     s, nrm = s.astype(dtype, copy=False), nrm.astype(dtype, copy=False)
     n = stencil.n_panels

@@ -215,15 +215,16 @@ def height_work(n_j):
 
 
 @numba.njit(cache=True, nogil=True)
-def fit_weights_kernel(s, nrm, tref, rho, bmask, damping, nbr_idx, nbr_signs, reg, wpow, out):
-    """out (N, K, 3) = W of every fit (zero on padding), for real positions s and normals.
+def fit_weights_kernel(s, nrm, tref, rho, bmask, damping, nbr_idx, nbr_signs, reg, wpow, rows, out):
+    """out[i] (K, 3) = W of the fit of every panel i in ``rows`` (zero on padding), for real
+    positions s and normals; other rows of ``out`` are left as they are.
 
     Serial: on two cores a parallel loop was 5× slower on 720 panels (thread start-up against
     the BLAS threads that the flow solve leaves spinning)."""
     n_k = nbr_idx.shape[1]
     wk = fit_work(n_k, bmask.shape[1])
     w, c0, c1, e1, e2 = wk[4], wk[6], wk[7], wk[12], wk[13]
-    for i in range(nbr_idx.shape[0]):
+    for i in rows:
         fit_forward(i, s, nrm, tref, rho, bmask, damping, nbr_idx, nbr_signs, reg, wpow, wk)
         for k in range(n_k):
             if nbr_idx[i, k] < 0:
@@ -237,11 +238,12 @@ def fit_weights_kernel(s, nrm, tref, rho, bmask, damping, nbr_idx, nbr_signs, re
 
 
 @numba.njit(cache=True, nogil=True)
-def heights_kernel(nodes, c, nrm, tref, rho, fitted, node_idx, node_signs, reg, out):
-    """out (N,) = η of every fitted reconstruction (0 elsewhere), for real inputs."""
+def heights_kernel(nodes, c, nrm, tref, rho, fitted, node_idx, node_signs, reg, rows, out):
+    """out[k] = η of the reconstruction of every panel k in ``rows`` (0 where not fitted), for
+    real inputs; other entries of ``out`` are left as they are."""
     hk = height_work(node_idx.shape[1])
     sol = hk[10]
-    for k in range(node_idx.shape[0]):
+    for k in rows:
         out[k] = 0.0
         if fitted[k]:
             height_forward(k, nodes, c, nrm, tref, rho, node_idx, node_signs, reg, hk)

@@ -59,6 +59,7 @@ from .flow import FlowSolution
 from .gradient_fits import DEFAULT_GRADIENT, GRADIENT_FITS
 from .influence import image_signs
 from .mesh import PanelMesh, check_panel_mesh, normalise_symmetry
+from .stencil_sums import gradient_sums
 from .streamwise_frame import streamwise_frame
 
 if TYPE_CHECKING:
@@ -584,6 +585,8 @@ def surface_gradient(values: np.ndarray, weights: np.ndarray, stencil: Stencil) 
             f"weights must have shape {stencil.neighbour_idx.shape + (3,)} for this stencil; "
             f"got {np.shape(weights)}."
         )
+    if np.isrealobj(f) and np.isrealobj(weights):  # the same sum, compiled
+        return gradient_sums(f, weights, stencil.neighbour_idx)
     safe = np.where(stencil.is_neighbour, stencil.neighbour_idx, np.arange(n)[:, None])
     diff = f[..., safe] - f[..., :, None]  # (..., N, K); padding gives 0 (and W = 0 there)
     return np.einsum("...nk,nka->...na", diff, weights)
@@ -663,7 +666,7 @@ class SurfaceFields:
 
 
 def fields_from_potential(
-    potential, centroids, normals, v_inf, stencil: Stencil, nodes=None
+    potential, centroids, normals, v_inf, stencil: Stencil, nodes=None, fit=None
 ) -> SurfaceFields:
     """:class:`SurfaceFields` from the surface potential and the geometry (pure function).
 
@@ -678,6 +681,8 @@ def fields_from_potential(
     v_inf : (F, 3) [m/s], non-zero
     stencil : Stencil
     nodes : (n_nodes, 3) [m], the mesh nodes (needed by the quadratic and cubic fits)
+    fit : (W, η) of :func:`fit_weights_and_heights` on this geometry, already computed (a
+        :class:`solver.fit_update.FitUpdater`'s), or None to compute them here
     """
     phi = np.atleast_2d(np.asarray(potential))
     v_inf = np.atleast_2d(np.asarray(v_inf))
@@ -692,7 +697,7 @@ def fields_from_potential(
     if not np.all(np.isfinite(phi)):
         raise ValueError("the potential contains NaN or inf: the flow solve failed.")
     nrm = np.asarray(normals)
-    weights, heights = fit_weights_and_heights(nodes, centroids, nrm, stencil)
+    weights, heights = fit_weights_and_heights(nodes, centroids, nrm, stencil) if fit is None else fit
     velocity = surface_gradient(phi, weights, stencil)
     speed2 = np.sum(velocity * velocity, axis=-1)
     speed = np.sqrt(speed2)
@@ -717,7 +722,7 @@ def fields_from_potential(
 
 
 def surface_fields(
-    solution: FlowSolution, stencil: Stencil | None = None, gradient: str = DEFAULT_GRADIENT
+    solution: FlowSolution, stencil: Stencil | None = None, gradient: str = DEFAULT_GRADIENT, fit=None
 ) -> SurfaceFields:
     """Velocity, Cp, ∇Cp and its streamwise/transverse parts for every freestream of a solution.
 
@@ -731,6 +736,7 @@ def surface_fields(
         was built on: it stays fixed while the nodes move).
     gradient : str
         The fit of a stencil built here: "cubic" (default), "quadratic" or "linear".
+    fit : (W, η) already computed on this mesh's geometry (see :func:`fields_from_potential`)
 
     Returns
     -------
@@ -752,5 +758,5 @@ def surface_fields(
             f"{solution.symmetry}: rebuild it with build_stencil(mesh, {solution.symmetry!r})."
         )
     return fields_from_potential(
-        solution.potential, mesh.centroids, mesh.normals, solution.v_inf, stencil, nodes=mesh.nodes
+        solution.potential, mesh.centroids, mesh.normals, solution.v_inf, stencil, nodes=mesh.nodes, fit=fit
     )

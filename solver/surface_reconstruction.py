@@ -125,7 +125,7 @@ def _height_system(nodes, centroids, normals, rings: SurfaceRings):
     return omega, psi, z, p
 
 
-def surface_heights(nodes, centroids, normals, rings: SurfaceRings) -> np.ndarray:
+def surface_heights(nodes, centroids, normals, rings: SurfaceRings, rows=None, out=None) -> np.ndarray:
     """(N,) η [m]: the height of the reconstructed surface above each centroid along n.
 
     Parameters
@@ -133,10 +133,12 @@ def surface_heights(nodes, centroids, normals, rings: SurfaceRings) -> np.ndarra
     nodes : (n_nodes, 3) float or complex [m], the (half) mesh's nodes
     centroids, normals : (N, 3) float or complex, from :func:`solver.surface.panel_geometry`
     rings : SurfaceRings from :func:`build_surface_rings` on the same mesh
+    rows, out : real inputs only: recompute η at the panels ``rows`` alone, in ``out`` (N,)
+        (the other entries kept: :mod:`solver.fit_update`)
     """
     x, c, n = np.asarray(nodes), np.asarray(centroids), np.asarray(normals)
     if not any(np.iscomplexobj(a) for a in (x, c, n)):  # the same fit in a numba loop
-        out = np.zeros(len(c))
+        out = np.zeros(len(c)) if out is None else out
         heights_kernel(
             np.ascontiguousarray(x, dtype=float),
             np.ascontiguousarray(c, dtype=float),
@@ -147,9 +149,12 @@ def surface_heights(nodes, centroids, normals, rings: SurfaceRings) -> np.ndarra
             rings.node_idx,
             rings.node_signs,
             float(REGULARISATION),
+            np.arange(len(c)) if rows is None else np.asarray(rows, dtype=np.int64),
             out,
         )
         return out
+    if rows is not None or out is not None:
+        raise ValueError("surface_heights recomputes chosen rows for real inputs only.")
     omega, psi, z, p = _height_system(x, c, n, rings)
     rhs = np.einsum("nj,nja,nj->na", omega, psi, z)
     return np.linalg.solve(p, rhs[..., None])[:, 0, 0]
