@@ -21,6 +21,7 @@ import time
 import numpy as np
 import scipy.linalg
 
+from .dense_update_kernels import fold_kept_columns, write_moved_columns
 from .flow import fold_wake_columns
 from .influence import assemble_influence, assemble_panel_influence
 from .lu_update import UpdatedLuSystem
@@ -146,20 +147,12 @@ class DenseUpdater:
             fold_wake_columns(a, self._wake_block, self._wake)
         return a
 
-    def _folded_rows(self, rows: np.ndarray) -> np.ndarray:
-        assert self._body is not None
-        block = self._body[rows]
-        if self._wake is not None and self._wake_block is not None:
-            fold_wake_columns(block, self._wake_block[rows], self._wake)
-        return block
-
     def _folded_columns(self, block: np.ndarray, position: np.ndarray) -> np.ndarray:
         """The body columns ``block`` (N, m) of the panels p with ``position[p]`` = 0..m − 1
         (−1 elsewhere), folded in place: ± the wake strips on them."""
         if self._wake is not None and self._wake_block is not None:
-            for idx, sign in ((self._wake.upper_idx, 1.0), (self._wake.lower_idx, -1.0)):
-                on = position[idx] >= 0
-                np.add.at(block.T, position[idx[on]], sign * self._wake_block[:, on].T)
+            upper, lower = self._wake.upper_idx.astype(np.int64), self._wake.lower_idx.astype(np.int64)
+            fold_kept_columns(block, np.ascontiguousarray(self._wake_block), upper, lower, position)
         return block
 
     def _folded_diagonal(self) -> np.ndarray:
@@ -194,10 +187,11 @@ class DenseUpdater:
         rows = blocks.order
         diagonal = self._folded_diagonal() - np.diagonal(base)
         diagonal[rows] = 0.0
-        row_delta = self._folded_rows(rows)
-        row_delta -= blocks.base_rows
-        column_delta = self._folded_columns(blocks.columns.copy(), blocks.position)
-        column_delta -= blocks.base_columns
+        # the fold is additive: fold(current) − base = current − base + the folded wake
+        row_delta = self._body[rows] - blocks.base_rows
+        if self._wake is not None and self._wake_block is not None:
+            fold_wake_columns(row_delta, self._wake_block[rows], self._wake)
+        column_delta = self._folded_columns(blocks.columns - blocks.base_columns, blocks.position)
         column_delta[rows] = 0.0
         return UpdatedLuSystem(base, self._lu, rows, row_delta, column_delta, diagonal)
 
@@ -234,17 +228,15 @@ class DenseUpdater:
             at = blocks.position[moved]
             corners, tri = mesh.corners, mesh.is_triangle
             new_columns = assemble_panel_influence(mesh.centroids, corners[moved], tri[moved], symmetry)
-            change = new_columns - blocks.columns[:, at]  # = body[:, moved], without the gather
+            # the moved columns into the body and its kept columns D; closure: A_jj = 1 − Σ_{i≠j}
+            # A_ji (solver.influence): the other rows' sums change by their changed columns only
+            # (the old values are the kept columns D: body[:, moved] without the gather)
+            write_moved_columns(body, blocks.columns, moved, at, new_columns, sums)
             body[moved] = assemble_panel_influence(mesh.centroids[moved], corners, tri, symmetry)
-            body[:, moved] = new_columns
-            # closure: A_jj = 1 − Σ_{i≠j} A_ji (solver.influence). The moved rows are summed
-            # afresh; the other rows' sums change by their changed columns only.
             body[moved, moved] = 0.0
-            sums += change.sum(axis=1)
-            sums[moved] = body[moved].sum(axis=1)
+            sums[moved] = body[moved].sum(axis=1)  # the moved rows are summed afresh
             body.flat[:: len(body) + 1] = 1.0 - sums
-            # the body's columns D again: the moved ones, the moved rows, every diagonal
-            blocks.columns[:, at] = new_columns
+            # the body's columns D again at the moved rows, and every diagonal
             blocks.columns[moved] = body[moved][:, blocks.order]
             blocks.columns[blocks.order, np.arange(len(blocks.order))] = np.diagonal(body)[blocks.order]
         wake = wake if wake is not None and wake.n_panels else None

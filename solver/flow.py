@@ -22,6 +22,7 @@ from typing import Protocol
 import numpy as np
 import scipy.linalg
 
+from .dense_update_kernels import fold_rows
 from .fast_solve import FastOperator, FastSystem, solve_tolerance
 from .influence import assemble_influence, assemble_panel_influence
 from .memory_estimate import (
@@ -130,6 +131,10 @@ def assemble_system(mesh: PanelMesh, symmetry=(), wake: Wake | None = None) -> n
 
 def fold_wake_columns(a: np.ndarray, aw: np.ndarray, wake: Wake) -> None:
     """a[:, upper] += aw, a[:, lower] -= aw, strip by strip (in place; repeated indices add)."""
+    if a.flags.c_contiguous and a.dtype == np.float64 and aw.dtype == np.float64:
+        upper, lower = wake.upper_idx.astype(np.int64), wake.lower_idx.astype(np.int64)
+        fold_rows(a, np.ascontiguousarray(aw), upper, lower)
+        return
     np.add.at(a.T, wake.upper_idx, aw.T)
     np.subtract.at(a.T, wake.lower_idx, aw.T)
 
