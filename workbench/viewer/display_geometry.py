@@ -13,6 +13,7 @@ Nothing here imports viser: the scene view turns these arrays into scene nodes.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Literal
 
@@ -137,6 +138,11 @@ def boundary_segments(mesh: PanelMesh, panel_idx) -> np.ndarray:
     An edge is on the boundary when exactly one panel of the set uses it; the result is
     the outline of the region (holes included), as line segments between node positions.
     """
+    return mesh.nodes[_boundary_edges(mesh, panel_idx)]
+
+
+def _boundary_edges(mesh: PanelMesh, panel_idx) -> np.ndarray:
+    """(n_segments, 2) int: the node pairs of :func:`boundary_segments`."""
     panel_idx = np.unique(np.asarray(panel_idx, dtype=np.int64).reshape(-1))
     if len(panel_idx) and (panel_idx.min() < 0 or panel_idx.max() >= mesh.n_panels):
         raise ValueError(f"panel_idx must lie in 0..{mesh.n_panels - 1}.")
@@ -145,8 +151,7 @@ def boundary_segments(mesh: PanelMesh, panel_idx) -> np.ndarray:
     # An edge's two first panels (PanelMesh.edge_panels); a manifold mesh has no more.
     ep = mesh.edge_panels
     count = np.where(ep >= 0, in_set[np.maximum(ep, 0)], False).sum(axis=1)
-    edges = mesh.edges[count == 1]
-    return mesh.nodes[edges]
+    return mesh.edges[count == 1]
 
 
 def deformable_panel_idx(mesh: PanelMesh, node_idx, vectors=None) -> np.ndarray:
@@ -168,13 +173,14 @@ def deformable_panel_idx(mesh: PanelMesh, node_idx, vectors=None) -> np.ndarray:
     return np.nonzero(moving[mesh.corner_idx].any(axis=1))[0]
 
 
-def _drop_in_plane(segments: np.ndarray, symmetry, tol: float) -> np.ndarray:
-    """Remove segments lying in a symmetry plane: there the image continues the surface."""
+def _off_planes(segments: np.ndarray, symmetry, tol: float) -> np.ndarray:
+    """(n,) bool: the segments not lying in a symmetry plane (there the image continues the
+    surface)."""
     keep = np.ones(len(segments), dtype=bool)
     for plane in normalise_symmetry(symmetry):
         axis = 1 if plane == "y" else 2
         keep &= ~np.all(np.abs(segments[:, :, axis]) <= tol, axis=1)
-    return segments[keep]
+    return keep
 
 
 def patch_outlines(deformation: Deformation, k=None, symmetry=(), images: bool = True) -> np.ndarray:
@@ -183,16 +189,27 @@ def patch_outlines(deformation: Deformation, k=None, symmetry=(), images: bool =
     With ``images`` the edges on a symmetry plane are left out: the patch continues
     across the plane into its image there.
     """
-    mesh = deformation.mesh if k is None else deformation.deformed(k)
+    edges = _outline_edges(deformation, normalise_symmetry(symmetry), images)
+    nodes = deformation.mesh.nodes if k is None else deformation.deformed_nodes(k)
+    return mirrored_segments(nodes[edges], symmetry, images)
+
+
+@functools.lru_cache(maxsize=16)
+def _outline_edges(deformation: Deformation, symmetry: tuple[str, ...], images: bool) -> np.ndarray:
+    """(n_segments, 2) int: the node pairs of :func:`patch_outlines`, found once per deformation
+    on its original mesh (the outline's topology does not change with k, and nodes on a
+    symmetry plane stay on it); a draw then only reads the deformed nodes (finding the edges
+    of each deformed mesh afresh took 30 ms of a keel slider move's drawing)."""
+    mesh = deformation.mesh
     tol = 1e-9 * max(mesh.size, 1.0)
     parts = []
     for patch in deformation.patches:
-        seg = boundary_segments(mesh, deformable_panel_idx(mesh, patch.node_idx, patch.vectors))
+        panels = deformable_panel_idx(mesh, patch.node_idx, patch.vectors)
+        edges = _boundary_edges(mesh, panels)
         if images:
-            seg = _drop_in_plane(seg, symmetry, tol)
-        parts.append(seg)
-    seg = np.concatenate(parts, axis=0) if parts else np.zeros((0, 2, 3))
-    return mirrored_segments(seg, symmetry, images)
+            edges = edges[_off_planes(mesh.nodes[edges], symmetry, tol)]
+        parts.append(edges)
+    return np.concatenate(parts, axis=0) if parts else np.zeros((0, 2), dtype=np.int64)
 
 
 def control_point_positions(deformation: Deformation, k=None, symmetry=(), images: bool = True) -> np.ndarray:
