@@ -16,8 +16,10 @@ only, so complex velocities or normals give the analytic continuation away from 
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
+import numba
 import numpy as np
 
 #: |V| below this fraction of U counts as a stagnation point (s falls back to the freestream).
@@ -96,6 +98,21 @@ def streamwise_frame(
 
 def _frame(V, n, f_hat, v_stag) -> StreamwiseFrame:
     """The frame of one freestream: V (N, 3), n (N, 3), f_hat = V∞/U (3,), v_stag [m/s]."""
+    if not (np.iscomplexobj(V) or np.iscomplexobj(n)):  # the same arithmetic, compiled
+        m = len(V)
+        s, t = np.empty((m, 3)), np.empty((m, 3))
+        is_moving, speeds = np.empty(m, dtype=np.bool_), np.empty(m)
+        _frame_kernel(
+            np.ascontiguousarray(V, dtype=float),
+            np.ascontiguousarray(n, dtype=float),
+            np.ascontiguousarray(f_hat, dtype=float),
+            float(v_stag),
+            s,
+            t,
+            is_moving,
+            speeds,
+        )
+        return StreamwiseFrame(s, t, is_moving, speeds)
     q = np.sum(V * V, axis=1)  # |V|², analytic (no conjugate)
     is_moving = q.real > v_stag * v_stag
     speeds = np.sqrt(np.where(is_moving, q, 1.0))
@@ -113,3 +130,45 @@ def _frame(V, n, f_hat, v_stag) -> StreamwiseFrame:
     s_stag = np.where(has_ft[:, None], s_ft, s_alt)
     s = np.where(is_moving[:, None], s_flow, s_stag)
     return StreamwiseFrame(s, np.cross(n, s), is_moving, speeds)
+
+
+@numba.njit(cache=True, nogil=True)
+def _frame_kernel(V, n, f_hat, v_stag, s, t, is_moving, speeds):
+    """:func:`_frame` for real inputs, panel by panel (NumPy's version is a dozen (N, 3)
+    temporaries: 1-4 ms per call on the 1768-panel keel, four calls per slider move)."""
+    for i in range(V.shape[0]):
+        q = V[i, 0] * V[i, 0] + V[i, 1] * V[i, 1] + V[i, 2] * V[i, 2]
+        moving = q > v_stag * v_stag
+        is_moving[i] = moving
+        if moving:
+            speed = math.sqrt(q)
+            speeds[i] = speed
+            for a in range(3):
+                s[i, a] = V[i, a] / speed
+        else:
+            speeds[i] = 1.0
+            dot = n[i, 0] * f_hat[0] + n[i, 1] * f_hat[1] + n[i, 2] * f_hat[2]
+            f0 = f_hat[0] - dot * n[i, 0]
+            f1 = f_hat[1] - dot * n[i, 1]
+            f2 = f_hat[2] - dot * n[i, 2]
+            qt = f0 * f0 + f1 * f1 + f2 * f2
+            if qt > HEAD_ON_TOLERANCE:
+                r = math.sqrt(qt)
+                s[i, 0], s[i, 1], s[i, 2] = f0 / r, f1 / r, f2 / r
+            else:  # n × (the axis least aligned with n)
+                ax = 0
+                if abs(n[i, 1]) < abs(n[i, ax]):
+                    ax = 1
+                if abs(n[i, 2]) < abs(n[i, ax]):
+                    ax = 2
+                e = np.zeros(3)
+                e[ax] = 1.0
+                a0 = n[i, 1] * e[2] - n[i, 2] * e[1]
+                a1 = n[i, 2] * e[0] - n[i, 0] * e[2]
+                a2 = n[i, 0] * e[1] - n[i, 1] * e[0]
+                qa = a0 * a0 + a1 * a1 + a2 * a2
+                r = math.sqrt(qa) if qa > 0 else 1.0
+                s[i, 0], s[i, 1], s[i, 2] = a0 / r, a1 / r, a2 / r
+        t[i, 0] = n[i, 1] * s[i, 2] - n[i, 2] * s[i, 1]
+        t[i, 1] = n[i, 2] * s[i, 0] - n[i, 0] * s[i, 2]
+        t[i, 2] = n[i, 0] * s[i, 1] - n[i, 1] * s[i, 0]

@@ -88,3 +88,26 @@ def test_invalid_frames_are_refused():
         streamwise_frame(np.stack([V, V]), mesh.normals, [1.0, 0.0, 0.0])
     with pytest.raises(ValueError, match="finite 3-vector"):
         check_freestream([1.0, np.nan, 0.0])
+
+
+def test_compiled_frame_equals_the_numpy_one_on_every_branch():
+    """Real inputs take a compiled loop; complex ones (the complex step) the NumPy arithmetic.
+    Moving panels, stagnation panels with an in-plane freestream, and head-on stagnation
+    panels (n parallel to V∞) must agree to rounding."""
+    rng = np.random.default_rng(0)
+    n = rng.normal(size=(400, 3))
+    n[:4] = [[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.6, 0.8, 0.0]]
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    V = rng.normal(size=(2, 400, 3))
+    V[:, :100] *= 1e-9  # below the stagnation threshold
+    f = np.array([[30.0, 0.0, 0.0], [29.0, 2.0, 0.0]])
+    compiled = streamwise_frame(V, n, f)
+    reference = streamwise_frame(V + 0j, n, f)
+    assert np.array_equal(compiled.is_moving, reference.is_moving)
+    assert not compiled.is_moving[:, :100].any() and compiled.is_moving[:, 100:].all()
+    for got, want in (
+        (compiled.s, reference.s),
+        (compiled.t, reference.t),
+        (compiled.speeds, reference.speeds),
+    ):
+        np.testing.assert_allclose(got, want.real, rtol=0, atol=1e-15)
