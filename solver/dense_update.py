@@ -43,26 +43,63 @@ REASSEMBLE_FRACTION = 0.35
 class ChangedBlocks:
     """The panels D changed since A₀ (in the order they joined), A₀'s rows and columns D, and
     the current unfolded matrix's columns D, kept as they change: a column gather reads the
-    whole C-ordered N × N matrix (30× a row gather, measured), so each is gathered once."""
+    whole C-ordered N × N matrix (30× a row gather, measured), so each is gathered once.
+
+    The three blocks live in buffers whose capacity doubles, so that panels joining D do not
+    copy the blocks each time (three N × |D| copies, 25 MB at |D| = 600 on the keel);
+    ``base_rows``, ``base_columns`` and ``columns`` are views of the used part; assigning
+    ``columns`` whole (a fresh gather) writes it into its buffer.
+    """
 
     def __init__(self, base: np.ndarray):
         n = len(base)
         self.order = np.zeros(0, dtype=np.int64)
         self.position = np.full(n, -1, dtype=np.int64)
-        self.base_rows = np.zeros((0, n))
-        self.base_columns = np.zeros((n, 0))
-        self.columns = np.zeros((n, 0))
+        self._rows_buffer = np.zeros((0, n))
+        self._base_columns_buffer = np.zeros((n, 0))
+        self._columns_buffer = np.zeros((n, 0))
+
+    @property
+    def base_rows(self) -> np.ndarray:
+        return self._rows_buffer[: len(self.order)]
+
+    @property
+    def base_columns(self) -> np.ndarray:
+        return self._base_columns_buffer[:, : len(self.order)]
+
+    @property
+    def columns(self) -> np.ndarray:
+        return self._columns_buffer[:, : len(self.order)]
+
+    @columns.setter
+    def columns(self, value: np.ndarray) -> None:
+        self._columns_buffer[:, : value.shape[1]] = value
 
     def add(self, panels: np.ndarray, base: np.ndarray, body: np.ndarray) -> None:
         """Let ``panels`` join D (those already in it are left as they are)."""
         new = panels[self.position[panels] < 0]
         if not len(new):
             return
-        self.position[new] = len(self.order) + np.arange(len(new))
+        m = len(self.order)
+        size = m + len(new)
+        if size > len(self._rows_buffer):
+            self._grow(max(size, 2 * len(self._rows_buffer)))
+        self.position[new] = m + np.arange(len(new))
         self.order = np.concatenate([self.order, new])
-        self.base_rows = np.vstack([self.base_rows, base[new]])
-        self.base_columns = np.hstack([self.base_columns, base[:, new]])
-        self.columns = np.hstack([self.columns, body[:, new]])
+        self._rows_buffer[m:size] = base[new]
+        self._base_columns_buffer[:, m:size] = base[:, new]
+        self._columns_buffer[:, m:size] = body[:, new]
+
+    def _grow(self, capacity: int) -> None:
+        m, n = len(self.order), len(self.position)
+        capacity = min(capacity, n)
+        rows = np.zeros((capacity, n))
+        rows[:m] = self.base_rows
+        base_columns = np.zeros((n, capacity))
+        base_columns[:, :m] = self.base_columns
+        columns = np.zeros((n, capacity))
+        columns[:, :m] = self.columns
+        self._rows_buffer, self._base_columns_buffer, self._columns_buffer = rows, base_columns, columns
 
 
 class DenseUpdater:
