@@ -78,6 +78,64 @@ def _delta_product(rows, row_delta, column_delta, diagonal, zt, trans):
     return out
 
 
+@numba.njit(cache=True, fastmath={"reassoc", "contract", "nsz"})
+def _delta_product_pair(rows, row_delta, column_delta, diagonal, zt, trans):
+    """:func:`_delta_product` for k = 2 (two freestreams): both columns in one pass over
+    ``row_delta`` and ``column_delta``, which the general loop reads once per column; the
+    product is memory-bound, so this halves its time (keel, |D| = 716: 7.1 -> 4.3 ms)."""
+    n = zt.shape[1]
+    m = len(rows)
+    z0 = zt[0]
+    z1 = zt[1]
+    out = np.empty((2, n))
+    p0 = np.empty(m)
+    p1 = np.empty(m)
+    for j in range(n):
+        out[0, j] = diagonal[j] * z0[j]
+        out[1, j] = diagonal[j] * z1[j]
+    for q in range(m):
+        p0[q] = z0[rows[q]]
+        p1[q] = z1[rows[q]]
+    s0 = np.zeros(m)
+    s1 = np.zeros(m)
+    for q in range(m):
+        rq = row_delta[q]
+        if trans:
+            a0 = p0[q]
+            a1 = p1[q]
+            for j in range(n):
+                out[0, j] += a0 * rq[j]
+                out[1, j] += a1 * rq[j]
+        else:
+            acc0 = 0.0
+            acc1 = 0.0
+            for j in range(n):
+                acc0 += rq[j] * z0[j]
+                acc1 += rq[j] * z1[j]
+            s0[q] = acc0
+            s1[q] = acc1
+    for i in range(n):
+        ci = column_delta[i]
+        if trans:
+            a0 = z0[i]
+            a1 = z1[i]
+            for q in range(m):
+                s0[q] += a0 * ci[q]
+                s1[q] += a1 * ci[q]
+        else:
+            acc0 = 0.0
+            acc1 = 0.0
+            for q in range(m):
+                acc0 += ci[q] * p0[q]
+                acc1 += ci[q] * p1[q]
+            out[0, i] += acc0
+            out[1, i] += acc1
+    for q in range(m):
+        out[0, rows[q]] += s0[q]
+        out[1, rows[q]] += s1[q]
+    return out
+
+
 def _last_solve(record: dict, residual: np.ndarray, dw: np.ndarray) -> np.ndarray | None:
     """A₀⁻¹ dw from GMRES's last product, which solved A₀ for dw's columns scaled to unit norm
     (:func:`solver.stacked_gmres.stacked_gmres` ends on a product of its solution, scaled as
@@ -130,8 +188,13 @@ class UpdatedLuSystem:
     def delta_product(self, z: np.ndarray, trans: bool = False) -> np.ndarray:
         """ΔA z (or ΔAᵀ z) for z (N,) or (N, k), in O(N |D| k)."""
         zt = np.ascontiguousarray(np.asarray(z, dtype=float).reshape(z.shape[0], -1).T)
-        out = _delta_product(self.rows, self.row_delta, self.column_delta, self.diagonal_delta, zt, trans)
-        return out.T.reshape(z.shape)
+        args = (self.rows, self.row_delta, self.column_delta, self.diagonal_delta)
+        parts = [np.zeros((0, zt.shape[1]))]
+        for c in range(0, len(zt), 2):  # pairs of columns share a read of ΔA
+            pair = zt[c : c + 2]
+            kernel = _delta_product_pair if len(pair) == 2 else _delta_product
+            parts.append(kernel(*args, pair, trans))
+        return np.concatenate(parts, axis=0).T.reshape(z.shape)
 
     def solve(
         self, rhs: np.ndarray, trans: bool = False, start: tuple[np.ndarray, np.ndarray] | None = None
