@@ -13,16 +13,22 @@ from solver.analysis import Evaluator
 from solver.surface import fit_weights_and_heights
 
 
-@pytest.mark.parametrize("case", ["bulb_keel", "hpv_fairing"])
-def test_incremental_fit_equals_a_fresh_fit(case):
+def _incremental_at_original(case: str) -> tuple[Evaluator, np.ndarray]:
+    """An evaluator with incremental solves that has evaluated the original shape, and k = 0."""
     from static_cases import build_case
 
     evaluator = Evaluator(build_case(case).problem)
     evaluator.use_incremental_solves()
     assert evaluator.fit_updater is not None
-    n = evaluator.n_design
-    k = np.zeros(n)
+    k = np.zeros(evaluator.n_design)
     evaluator.evaluate(k)
+    return evaluator, k
+
+
+@pytest.mark.parametrize("case", ["bulb_keel", "hpv_fairing"])
+def test_incremental_fit_equals_a_fresh_fit(case):
+    evaluator, k = _incremental_at_original(case)
+    n = evaluator.n_design
     rng = np.random.default_rng(7)
     for _ in range(4):
         k[rng.integers(n)] = rng.uniform(-0.01, 0.01)  # one slider at a time, as a user moves
@@ -35,13 +41,7 @@ def test_incremental_fit_equals_a_fresh_fit(case):
 
 def test_a_keel_control_point_redoes_a_minority_of_the_fits():
     """The point of the updater: one keel control point moves a fraction of the panels."""
-    from static_cases import build_case
-
-    evaluator = Evaluator(build_case("bulb_keel").problem)
-    evaluator.use_incremental_solves()
-    assert evaluator.fit_updater is not None
-    k = np.zeros(evaluator.n_design)
-    evaluator.evaluate(k)
+    evaluator, k = _incremental_at_original("bulb_keel")
     k[0] = 0.005
     evaluator.evaluate(k)
     eta_rows, w_rows = evaluator.fit_updater.last_rows
@@ -50,12 +50,6 @@ def test_a_keel_control_point_redoes_a_minority_of_the_fits():
 
 
 def test_a_shape_that_did_not_move_redoes_nothing():
-    from static_cases import build_case
-
-    evaluator = Evaluator(build_case("hpv_fairing").problem)
-    evaluator.use_incremental_solves()
-    assert evaluator.fit_updater is not None
-    k = np.zeros(evaluator.n_design)
-    evaluator.evaluate(k)
+    evaluator, k = _incremental_at_original("hpv_fairing")
     evaluator.evaluate(k.copy())
     assert evaluator.fit_updater.last_rows == (0, 0)
