@@ -279,7 +279,17 @@ class DenseUpdater:
         wake = wake if wake is not None and wake.n_panels else None
         if wake is not None:
             assert self._wake is not None
-            if np.any(wake.corners != self._wake.corners):
+            strips = None  # the wake strips whose corners moved (None: another wake)
+            if wake.corners.shape == self._wake.corners.shape:
+                strips = np.nonzero(np.any(wake.corners != self._wake.corners, axis=(1, 2)))[0]
+            if self._wake_block is None or strips is None or len(strips) > 0.5 * wake.n_panels:
                 self._wake_block = self._wake_influence(mesh.centroids, wake, symmetry)
-            elif len(moved) and self._wake_block is not None:
-                self._wake_block[moved] = self._wake_influence(mesh.centroids[moved], wake, symmetry)
+            else:
+                # the strips whose trailing-edge corners moved (a few of the keel's 35), at every
+                # collocation point; then every strip at the moved collocation points
+                if len(strips):
+                    self._wake_block[:, strips] = assemble_panel_influence(
+                        mesh.centroids, wake.corners[strips], wake.is_triangle[strips], symmetry
+                    )
+                if len(moved):
+                    self._wake_block[moved] = self._wake_influence(mesh.centroids[moved], wake, symmetry)
