@@ -35,6 +35,7 @@ from .laminar import inverse_speed_integral
 from .layer_vjp import crossing_partials, ludwieg_tillmann_partials, march_vjp
 from .march import END_THETA_GROWTH, StripLayer, ends_at_rear_stagnation, last_panel_start
 from .settings import ViscousSettings
+from .strip_samples import slope_windows, window_centre
 from .strips import Strip
 from .tracing import _PLANE_AXIS, SurfaceTriangulation, triangulate_flow
 from .triangles import mesh_triangles
@@ -475,27 +476,14 @@ def _spreading_kernel(s, ue, div, hh, seed_index, h_bar, ue_bar, div_bar):
 @numba.njit(cache=True)
 def smoothed_slopes_vjp(s, half_width, out_bar, f_bar):
     """Transpose of :func:`.strip_samples.smoothed_slopes` (linear in f): adds to f_bar."""
-    n = len(s)
-    lo = 0
-    hi = 0
-    for i in range(n):
-        while s[i] - s[lo] > half_width[i]:
-            lo += 1
-        while hi + 1 < n and s[hi + 1] - s[i] <= half_width[i]:
-            hi += 1
-        if hi == lo or out_bar[i] == 0.0:
+    lo, hi = slope_windows(s, half_width)
+    for i in range(len(s)):
+        if hi[i] == lo[i] or out_bar[i] == 0.0:
             continue
-        m = hi - lo + 1
-        sm = 0.0
-        for j in range(lo, hi + 1):
-            sm += s[j]
-        sm /= m
-        den = 0.0
-        for j in range(lo, hi + 1):
-            den += (s[j] - sm) ** 2
+        sm, den = window_centre(s, lo[i], hi[i])
         if den <= 0.0:
             continue
-        for j in range(lo, hi + 1):
+        for j in range(lo[i], hi[i] + 1):
             f_bar[j] += out_bar[i] * (s[j] - sm) / den
 
 

@@ -58,32 +58,53 @@ class StripBuffers:
 
 
 @numba.njit(cache=True)
+def slope_windows(s, half_width):
+    """(lo, hi) (n,) int: the samples lo[i]..hi[i] within ± half_width[i] of s[i] (s ascending),
+    the windows of :func:`smoothed_slopes` and of its transpose."""
+    n = len(s)
+    lo = np.zeros(n, dtype=np.int64)
+    hi = np.zeros(n, dtype=np.int64)
+    a = 0
+    b = 0
+    for i in range(n):
+        while s[i] - s[a] > half_width[i]:
+            a += 1
+        while b + 1 < n and s[b + 1] - s[i] <= half_width[i]:
+            b += 1
+        lo[i] = a
+        hi[i] = b
+    return lo, hi
+
+
+@numba.njit(cache=True)
+def window_centre(s, lo, hi):
+    """(s̄, Σ (s_j − s̄)²) over the window lo..hi: a least-squares slope is Σ (s_j − s̄) f_j / that."""
+    sm = 0.0
+    for j in range(lo, hi + 1):
+        sm += s[j]
+    sm /= hi - lo + 1
+    den = 0.0
+    for j in range(lo, hi + 1):
+        den += (s[j] - sm) ** 2
+    return sm, den
+
+
+@numba.njit(cache=True)
 def smoothed_slopes(s, f, half_width, out):
     """Least-squares slope of f(s) over the samples within ± half_width[i] of s[i]."""
-    n = len(s)
-    lo = 0
-    hi = 0
-    for i in range(n):
-        while s[i] - s[lo] > half_width[i]:
-            lo += 1
-        while hi + 1 < n and s[hi + 1] - s[i] <= half_width[i]:
-            hi += 1
-        if hi == lo:
+    lo, hi = slope_windows(s, half_width)
+    for i in range(len(s)):
+        if hi[i] == lo[i]:
             out[i] = 0.0
             continue
-        m = hi - lo + 1
-        sm = 0.0
+        sm, den = window_centre(s, lo[i], hi[i])
         fm = 0.0
-        for j in range(lo, hi + 1):
-            sm += s[j]
+        for j in range(lo[i], hi[i] + 1):
             fm += f[j]
-        sm /= m
-        fm /= m
+        fm /= hi[i] - lo[i] + 1
         num = 0.0
-        den = 0.0
-        for j in range(lo, hi + 1):
+        for j in range(lo[i], hi[i] + 1):
             num += (s[j] - sm) * (f[j] - fm)
-            den += (s[j] - sm) ** 2
         out[i] = num / den if den > 0.0 else 0.0
 
 
