@@ -31,10 +31,10 @@ from pathlib import Path
 import numpy as np
 
 from solver.analysis import Evaluator
-from solver.boundary_layer import ViscousSettings
 from solver.drag_objective import DragTerm
 from solver.optimise import optimise
 from static_cases import build_case
+from workbench.design import case_drag_term
 
 DOCS = Path(__file__).resolve().parent
 
@@ -77,14 +77,7 @@ def main(argv=None) -> int:
     params = json.loads(args.params)
     case = build_case(args.case, params)
     evaluator = Evaluator(case.problem)
-    settings = ViscousSettings(nu_m2_s=case.problem.flow.nu_m2_s)
-    term = DragTerm(
-        case.s_ref_m2,
-        settings,
-        weight=args.drag_weight,
-        body_symmetry=case.body_symmetry,
-        gradient_method=args.drag_gradient,
-    )
+    term = case_drag_term(case, args.drag_weight, args.drag_gradient)
     rows = {"original": drag_numbers(term, evaluator, np.zeros(evaluator.n_design))}
     ks, runs = {}, {}
     for name, drag in (("F", None), ("drag", term)):

@@ -220,17 +220,9 @@ def cmd_optimise(args) -> int:
     k0 = starts.get(args.start)  # None: the original shape
     drag = None
     if args.drag_weight:
-        from solver.boundary_layer import ViscousSettings
-        from solver.drag_objective import DragTerm
+        from .design import case_drag_term
 
-        settings_bl = ViscousSettings(nu_m2_s=problem.flow.nu_m2_s)
-        drag = DragTerm(
-            case.s_ref_m2,
-            settings_bl,
-            weight=args.drag_weight,
-            body_symmetry=case.body_symmetry,
-            gradient_method=args.drag_gradient,
-        )
+        drag = case_drag_term(case, args.drag_weight, args.drag_gradient)
     frozen_from, frozen = frozen_parameters(args, case, problem)
     bar = ProgressBar(args.max_iter, enabled=not args.quiet)
     result = optimise(

@@ -13,6 +13,7 @@ import math
 import os
 from dataclasses import dataclass, field
 from functools import lru_cache
+from typing import Literal
 
 import numpy as np
 
@@ -152,6 +153,21 @@ def configured_problem(case: Case, settings: DesignSettings) -> DesignProblem:
     if len(flow.alphas_deg) < 2 and cost.angle_weight not in (0, 0.0):
         raise ValueError(f"case {case.name!r} has one design angle: the weight must be 0.")
     return dataclasses.replace(p, cost=cost, flow=flow, gradient=settings.gradient)
+
+
+def case_drag_term(case: Case, weight: float, gradient_method: Literal["adjoint", "fd"] = "adjoint"):
+    """The drag objective term W · CD/CD0 of ``case`` (:class:`solver.drag_objective.DragTerm`
+    on its S_ref, viscosity and body symmetry), as ``workbench optimise --drag-weight`` uses it."""
+    from solver.boundary_layer import ViscousSettings
+    from solver.drag_objective import DragTerm
+
+    return DragTerm(
+        case.s_ref_m2,
+        ViscousSettings(nu_m2_s=case.problem.flow.nu_m2_s),
+        weight=weight,
+        body_symmetry=case.body_symmetry,
+        gradient_method=gradient_method,
+    )
 
 
 def _angles_locked(problem: DesignProblem) -> bool:
